@@ -1,0 +1,48 @@
+"""The per-agent observation layout shared by the env (which writes it) and policies (which read it).
+
+One flat vector per robot, the same layout for every robot type, so one policy can drive a
+mixed team. Every entry is this robot's own measurement or the human's motion as the motion
+capture reports it: nothing of the other robots (no communication, as in the paper).
+
+| name              | size | meaning                                                         |
+|-------------------|------|-----------------------------------------------------------------|
+| f_ee_world        | 3    | wrist force on the hand from the object, tared at grasp [N]      |
+| v_h_world         | 3    | human hand/shoulder velocity as motion capture reports it [m/s] |
+| offset_ee_human   | 3    | (p_ee - p_h) - (p_ee - p_h) at start, i.e. R(t) of Eq. 5 [m]     |
+| v_ee_world        | 3    | end-effector linear velocity [m/s]                              |
+| prev_action       | 3    | the previous action (v_d) [m/s]                                 |
+| v_h_age           | 1    | time since the last fresh motion-capture sample [s]             |
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+OBS_FIELDS: tuple[tuple[str, int], ...] = (
+    ("f_ee_world", 3),
+    ("v_h_world", 3),
+    ("offset_ee_human", 3),
+    ("v_ee_world", 3),
+    ("prev_action", 3),
+    ("v_h_age", 1),
+)
+
+
+def _build_slices() -> dict[str, slice]:
+    slices, start = {}, 0
+    for name, size in OBS_FIELDS:
+        slices[name] = slice(start, start + size)
+        start += size
+    return slices
+
+
+OBS_SLICES: dict[str, slice] = _build_slices()
+OBS_SIZE: int = sum(size for _, size in OBS_FIELDS)
+
+
+def obs_to_dict(obs: np.ndarray) -> dict[str, np.ndarray]:
+    """Split a flat observation (or a batch, last axis) into named copies."""
+    obs = np.asarray(obs)
+    if obs.shape[-1] != OBS_SIZE:
+        raise ValueError(f"observation has {obs.shape[-1]} entries on its last axis, expected {OBS_SIZE}")
+    return {name: obs[..., s].copy() for name, s in OBS_SLICES.items()}
