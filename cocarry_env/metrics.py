@@ -1,0 +1,441 @@
+"""The paper's evaluation metrics (Sec. V), as pure functions of an :class:`EpisodeLog`.
+
+* Alignment metric D_AM (Eq. 5) per agent, sub-movement and axis: :func:`d_am`, and the
+  three entries the paper plots in Fig. 4 (D^x backwards, D^y sideways, D^z down-up):
+  :func:`d_am_paper`.
+* Mean and standard error of the adaptive index alpha and of the wrist-force amplitude
+  ||f_ee|| per robot (Fig. 5): :func:`alpha_stats`, :func:`wrist_force_stats`.
+* The human's effort, task success and duration: :func:`human_force_stats`,
+  :func:`task_success`, :func:`episode_time`.
+* :func:`summarize` flattens all of these into ``{key: float}`` for tables and CSV, and
+  :func:`aggregate` turns a list of such summaries (one per seed) into mean, SE and count.
+
+Keys of :func:`summarize` (``{a}`` an agent name, ``{r}`` a human body region)::
+
+    d_am/{a}/{backwards|sideways|down-up|all}/{x|y|z}   [m]
+    d_am_paper/{a}/{x|y|z}                               [m]
+    alpha_mean/{a}, alpha_se/{a}                         [-]  human moving
+    alpha_mean_all/{a}, alpha_se_all/{a}                 [-]  all samples
+    f_ee_mean/{a}, f_ee_se/{a}                           [N]  human moving
+    f_ee_mean_all/{a}, f_ee_se_all/{a}                   [N]  all samples
+    f_human_mean, f_human_peak                           [N]
+    f_human_time_above                                   [s]
+    f_human_peak/{r}                                     [N]
+    success, dropped, truncated                          1.0 or 0.0
+    final_error                                          [m]
+    episode_time                                         [s]
+
+A value that cannot be computed (a sub-movement that never happened, alpha of a policy
+that has none) is NaN rather than missing, so every episode of a configuration has the
+same keys.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from cocarry_env.episode_log import EpisodeLog
+from cocarry_env.errors import ConfigError, UnknownNameError
+
+AXES: tuple[str, ...] = ("x", "y", "z")
+
+SUB_MOVEMENTS: dict[str, tuple[str, ...]] = {
+    "backwards": ("backwards",),
+    "sideways": ("sideways",),
+    "down-up": ("down", "up"),
+}
+"""Sub-movements of the paper's path and the labels each one is the union of."""
+
+ALL = "all"
+"""Pseudo sub-movement name for the whole episode in :func:`d_am`."""
+
+PAPER_D_AM: tuple[tuple[str, str], ...] = (
+    ("x", "backwards"),
+    ("y", "sideways"),
+    ("z", "down-up"),
+)
+"""(axis, sub-movement) pairs of Fig. 4: each sub-movement in its own direction."""
+
+REST_LABEL = "rest"
+
+
+class MeanSE(NamedTuple):
+    """Sample mean, standard error and sample count.
+
+    A NamedTuple rather than a dataclass so that it unpacks as ``mean, se, n``.
+
+    Attributes:
+        mean: mean of the finite samples (NaN if there are none).
+        se: sample standard deviation (ddof=1) / sqrt(n); 0 for n = 1, NaN for n = 0.
+        n: number of finite samples used.
+    """
+
+    mean: float
+    se: float
+    n: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class HumanForceStats:
+    """How hard the human had to push or pull on the object.
+
+    Attributes:
+        mean: mean of ||f_human|| over policy steps [N].
+        peak: max of ||f_human|| [N].
+        time_above: time with ||f_human|| > threshold [s].
+        threshold: the threshold used [N].
+        region_peaks: max force magnitude per body region [N].
+    """
+
+    mean: float
+    peak: float
+    time_above: float
+    threshold: float
+    region_peaks: dict[str, float]
+
+
+# ---------------------------------------------------------------------------- alignment
+
+
+def alignment_deviation(log: EpisodeLog) -> np.ndarray:
+    """R(t) of Eq. 5: how far each end effector drifted from its initial offset to the human.
+
+    R(t) = (p_ee(t) - p_h(t)) - (p_ee(0) - p_h(0)); zero while a robot keeps its initial
+    configuration relative to the human.
+
+    Args:
+        log: the episode.
+
+    Returns:
+        R [m], shape (T, N, 3).
+    """
+    offset = log.p_ee - log.p_h[:, None, :]
+    return offset - offset[0]
+
+
+def sub_movement_spans(
+    log: EpisodeLog, sub_movements: Mapping[str, Sequence[str]] = SUB_MOVEMENTS
+) -> dict[str, tuple[int, int] | None]:
+    """Sample index range [first, last] (inclusive) of each sub-movement.
+
+    A sub-movement spans from the first to the last sample carrying any of its labels, so
+    a pause inside it (between "down" and "up") is part of it, while the pauses between
+    sub-movements belong to none.
+
+    Args:
+        log: the episode.
+        sub_movements: sub-movement name -> label names it is the union of.
+
+    Returns:
+        name -> (i_s, i_e), or None if none of its labels occur.
+
+    Raises:
+        UnknownNameError: a label name is not in ``log.label_names``.
+    """
+    spans: dict[str, tuple[int, int] | None] = {}
+    for name, labels in sub_movements.items():
+        indices = [_label_index(log, label) for label in labels]
+        (hits,) = np.nonzero(np.isin(log.label, indices))
+        spans[name] = (int(hits[0]), int(hits[-1])) if hits.size else None
+    return spans
+
+
+def d_am(
+    log: EpisodeLog, sub_movements: Mapping[str, Sequence[str]] = SUB_MOVEMENTS
+) -> dict[str, dict[str, dict[str, float]]]:
+    """The alignment metric D_AM of Eq. 5, per agent, sub-movement and axis.
+
+    D^* = (1 / (t_e - t_s)) * integral_{t_s}^{t_e} |R^*(t)| dt, with t_s and t_e the times
+    of the first and last sample of the sub-movement (see :func:`sub_movement_spans`) and
+    the integral taken by the trapezoid rule on the actual sample times, so non-uniform
+    sampling is weighted correctly. A sub-movement of one sample gives |R^*| at that sample
+    (the limit of the time average); one that never happened gives NaN.
+
+    Args:
+        log: the episode.
+        sub_movements: sub-movement name -> label names; :data:`ALL` is added for the whole
+            episode.
+
+    Returns:
+        ``result[agent][sub_movement][axis]`` [m], sub-movements in the order given and
+        then ``"all"``, axes ``"x", "y", "z"``.
+
+    Raises:
+        ConfigError: ``sub_movements`` uses the reserved name ``"all"``.
+        UnknownNameError: a label name is not in ``log.label_names``.
+    """
+    if ALL in sub_movements:
+        raise ConfigError(f"sub-movement name {ALL!r} is reserved for the whole episode")
+    abs_r = np.abs(alignment_deviation(log))
+    spans = sub_movement_spans(log, sub_movements)
+    spans[ALL] = (0, log.n_steps - 1)
+    per_span: dict[str, np.ndarray] = {}
+    for name, span in spans.items():
+        if span is None:
+            per_span[name] = np.full((log.n_agents, 3), np.nan)
+        else:
+            i_s, i_e = span
+            per_span[name] = _time_average(log.t[i_s : i_e + 1], abs_r[i_s : i_e + 1])
+    return {
+        agent: {
+            name: {axis: float(values[i, k]) for k, axis in enumerate(AXES)}
+            for name, values in per_span.items()
+        }
+        for i, agent in enumerate(log.agents)
+    }
+
+
+def d_am_paper(log: EpisodeLog) -> dict[str, dict[str, float]]:
+    """The D_AM entries of the paper's Fig. 4: each sub-movement along its own axis.
+
+    Args:
+        log: the episode (with the default label names).
+
+    Returns:
+        ``result[agent]["x"]`` = D^x over backwards, ``["y"]`` = D^y over sideways,
+        ``["z"]`` = D^z over down-up [m].
+    """
+    full = d_am(log)
+    return {
+        agent: {axis: per_agent[sub][axis] for axis, sub in PAPER_D_AM}
+        for agent, per_agent in full.items()
+    }
+
+
+# ---------------------------------------------------------------------------- per-robot stats
+
+
+def alpha_stats(log: EpisodeLog) -> dict[str, dict[str, MeanSE]]:
+    """Mean and standard error of the adaptive index alpha per robot (Fig. 5a).
+
+    "moving" uses the samples while the human moves (label != "rest"), "all" every sample;
+    NaN samples (a policy without alpha) are skipped, so such a robot gets NaN and n = 0.
+
+    The SE is std / sqrt(n) over the time samples of this one episode. Consecutive samples
+    are strongly autocorrelated, so it understates the uncertainty of the mean: it is the
+    paper's descriptive figure, not an inferential one. The benchmark's across-seed SE
+    (:func:`aggregate` over per-episode means) is the one to compare controllers with.
+
+    Args:
+        log: the episode.
+
+    Returns:
+        ``result[agent]["moving" | "all"]`` = :class:`MeanSE` [-].
+    """
+    return _per_agent_stats(log, log.alpha)
+
+
+def wrist_force_stats(log: EpisodeLog) -> dict[str, dict[str, MeanSE]]:
+    """Mean and standard error of the wrist-force amplitude ||f_ee|| per robot (Fig. 5b).
+
+    Same sample convention and caveat on the SE as :func:`alpha_stats`.
+
+    Args:
+        log: the episode.
+
+    Returns:
+        ``result[agent]["moving" | "all"]`` = :class:`MeanSE` [N].
+    """
+    return _per_agent_stats(log, np.linalg.norm(log.f_ee, axis=-1))
+
+
+# ---------------------------------------------------------------------------- human, task
+
+
+def human_force_stats(log: EpisodeLog, threshold: float = 50.0) -> HumanForceStats:
+    """Mean and peak of the human's interaction force, and how long it exceeded a threshold.
+
+    Time above counts each sample as holding until the next one (the last for ``log.dt``),
+    so it is exact for a zero-order-hold signal and equals (samples above) * dt when the
+    sampling is uniform. NaN samples are skipped.
+
+    Args:
+        log: the episode.
+        threshold: force magnitude above which the human counts as straining [N], >= 0.
+
+    Returns:
+        The statistics; NaN mean/peak if no sample is finite.
+
+    Raises:
+        ConfigError: ``threshold`` is negative or not finite.
+    """
+    threshold = _non_negative("threshold", threshold)
+    magnitude = np.linalg.norm(log.f_human, axis=-1)
+    hold = np.append(np.diff(log.t), log.dt)
+    return HumanForceStats(
+        mean=_mean_se(magnitude).mean,
+        peak=_finite_max(magnitude),
+        time_above=float(np.sum(hold[magnitude > threshold])),
+        threshold=threshold,
+        region_peaks={
+            name: _finite_max(log.f_human_regions[:, j]) for j, name in enumerate(log.region_names)
+        },
+    )
+
+
+def task_success(log: EpisodeLog, tolerance: float = 0.15) -> tuple[bool, float]:
+    """Whether the object arrived: not dropped and its final position within tolerance.
+
+    Args:
+        log: the episode.
+        tolerance: largest accepted distance of the object from its goal [m], >= 0.
+
+    Returns:
+        (success, final error ||p_obj[-1] - p_obj_goal|| [m]); a NaN error is a failure.
+
+    Raises:
+        ConfigError: ``tolerance`` is negative or not finite.
+    """
+    tolerance = _non_negative("tolerance", tolerance)
+    error = float(np.linalg.norm(log.p_obj[-1] - log.p_obj_goal))
+    return (not log.dropped) and error <= tolerance, error
+
+
+def episode_time(log: EpisodeLog) -> float:
+    """Time spanned by the recorded samples, t[-1] - t[0] [s]."""
+    return float(log.t[-1] - log.t[0])
+
+
+# ---------------------------------------------------------------------------- tables
+
+
+def summarize(
+    log: EpisodeLog, *, force_threshold: float = 50.0, tolerance: float = 0.15
+) -> dict[str, float]:
+    """Every metric of one episode as a flat ``{key: float}`` (keys in the module docstring).
+
+    Args:
+        log: the episode.
+        force_threshold: passed to :func:`human_force_stats` as ``threshold`` [N].
+        tolerance: passed to :func:`task_success` [m].
+
+    Returns:
+        Scalars with stable keys, in a deterministic order; booleans as 1.0 / 0.0.
+    """
+    out: dict[str, float] = {}
+    for agent, per_sub in d_am(log).items():
+        for sub, per_axis in per_sub.items():
+            for axis, value in per_axis.items():
+                out[f"d_am/{agent}/{sub}/{axis}"] = value
+    for agent, per_axis in d_am_paper(log).items():
+        for axis, value in per_axis.items():
+            out[f"d_am_paper/{agent}/{axis}"] = value
+    for prefix, stats in (("alpha", alpha_stats(log)), ("f_ee", wrist_force_stats(log))):
+        for agent, by_subset in stats.items():
+            out[f"{prefix}_mean/{agent}"] = by_subset["moving"].mean
+            out[f"{prefix}_se/{agent}"] = by_subset["moving"].se
+            out[f"{prefix}_mean_all/{agent}"] = by_subset["all"].mean
+            out[f"{prefix}_se_all/{agent}"] = by_subset["all"].se
+    human = human_force_stats(log, force_threshold)
+    out["f_human_mean"] = human.mean
+    out["f_human_peak"] = human.peak
+    out["f_human_time_above"] = human.time_above
+    for region, peak in human.region_peaks.items():
+        out[f"f_human_peak/{region}"] = peak
+    success, error = task_success(log, tolerance)
+    out["success"] = float(success)
+    out["final_error"] = error
+    out["dropped"] = float(log.dropped)
+    out["truncated"] = float(log.truncated)
+    out["episode_time"] = episode_time(log)
+    return out
+
+
+def aggregate(summaries: Sequence[Mapping[str, float]]) -> dict[str, MeanSE]:
+    """Mean, standard error and count of each key across episodes (e.g. seeds).
+
+    NaN values (a metric an episode could not compute) are left out of that key's mean and
+    count. The mean of ``success`` is the success rate.
+
+    Args:
+        summaries: outputs of :func:`summarize`, all with the same keys.
+
+    Returns:
+        key -> :class:`MeanSE` with SE = sample std (ddof=1) / sqrt(n), 0 for n = 1, and
+        NaN mean and SE for n = 0; keys in the order of the first summary.
+
+    Raises:
+        ConfigError: ``summaries`` is empty or the summaries' keys differ (they come from
+            different configurations, whose numbers should not be pooled).
+    """
+    if not summaries:
+        raise ConfigError("aggregate needs at least one summary")
+    keys = list(summaries[0])
+    for i, summary in enumerate(summaries[1:], start=1):
+        if set(summary) != set(keys):
+            missing = sorted(set(keys) - set(summary))
+            extra = sorted(set(summary) - set(keys))
+            raise ConfigError(
+                f"summary {i} has different keys from summary 0 (missing {missing}, extra "
+                f"{extra}); aggregate only episodes of one configuration"
+            )
+    return {
+        key: _mean_se(np.array([float(s[key]) for s in summaries], dtype=np.float64))
+        for key in keys
+    }
+
+
+# ---------------------------------------------------------------------------- helpers
+
+
+def _label_index(log: EpisodeLog, name: str) -> int:
+    try:
+        return log.label_names.index(name)
+    except ValueError:
+        raise UnknownNameError(
+            f"unknown label {name!r}; this log's label_names are {log.label_names}"
+        ) from None
+
+
+def _moving_mask(log: EpisodeLog) -> np.ndarray:
+    if REST_LABEL not in log.label_names:  # no pause label: the human is always moving
+        return np.ones(log.n_steps, dtype=bool)
+    return log.label != log.label_names.index(REST_LABEL)
+
+
+def _time_average(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Trapezoid-rule mean of y over t along axis 0; y[0] for a single sample."""
+    if t.shape[0] == 1:
+        return y[0].astype(np.float64)
+    widths = np.diff(t).reshape((-1,) + (1,) * (y.ndim - 1))
+    integral = np.sum(0.5 * (y[1:] + y[:-1]) * widths, axis=0)
+    return integral / (t[-1] - t[0])
+
+
+def _mean_se(values: np.ndarray) -> MeanSE:
+    finite = values[np.isfinite(values)]
+    n = int(finite.size)
+    if n == 0:
+        return MeanSE(math.nan, math.nan, 0)
+    mean = float(np.mean(finite))
+    if n == 1:
+        return MeanSE(mean, 0.0, 1)
+    return MeanSE(mean, float(np.std(finite, ddof=1) / math.sqrt(n)), n)
+
+
+def _per_agent_stats(log: EpisodeLog, values: np.ndarray) -> dict[str, dict[str, MeanSE]]:
+    moving = _moving_mask(log)
+    return {
+        agent: {"moving": _mean_se(values[moving, i]), "all": _mean_se(values[:, i])}
+        for i, agent in enumerate(log.agents)
+    }
+
+
+def _finite_max(values: np.ndarray) -> float:
+    finite = values[np.isfinite(values)]
+    return float(np.max(finite)) if finite.size else math.nan
+
+
+def _non_negative(name: str, value: float) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be a number, got {value!r}") from None
+    if not (math.isfinite(number) and number >= 0.0):
+        raise ConfigError(f"{name} must be finite and >= 0, got {value!r}")
+    return number
