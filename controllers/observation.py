@@ -11,7 +11,7 @@ capture reports it: nothing of the other robots (no communication, as in the pap
 | offset_ee_human   | 3    | (p_ee - p_h) - (p_ee - p_h) at start, i.e. R(t) of Eq. 5 [m]     |
 | v_ee_world        | 3    | end-effector linear velocity [m/s]                              |
 | prev_action       | 3    | the previous action (v_d) [m/s]                                 |
-| v_h_age           | 1    | time since the last fresh motion-capture sample [s]             |
+| v_h_age           | 1    | age of the reported v_h: now minus its measurement time [s]      |
 """
 
 from __future__ import annotations
