@@ -1,4 +1,4 @@
-"""The per-agent observation layout shared by the env (which writes it) and policies (which read it).
+"""The per-agent observation layout: the env writes it, policies read it.
 
 One flat vector per robot, the same layout for every robot type, so one policy can drive a
 mixed team. Every entry is this robot's own measurement or the human's motion as the motion
@@ -44,5 +44,7 @@ def obs_to_dict(obs: np.ndarray) -> dict[str, np.ndarray]:
     """Split a flat observation (or a batch, last axis) into named copies."""
     obs = np.asarray(obs)
     if obs.shape[-1] != OBS_SIZE:
-        raise ValueError(f"observation has {obs.shape[-1]} entries on its last axis, expected {OBS_SIZE}")
+        raise ValueError(
+            f"observation has {obs.shape[-1]} entries on its last axis, expected {OBS_SIZE}"
+        )
     return {name: obs[..., s].copy() for name, s in OBS_SLICES.items()}

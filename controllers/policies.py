@@ -1,0 +1,279 @@
+"""Policies: observation in, desired end-effector velocity v_d out (the env's action).
+
+One policy per robot, stateful (filters, alpha's window), with no channel between robots: each
+reads only its own observation (layout in :mod:`controllers.observation`).
+
+* :class:`ACIPolicy` (the paper's controller): ``v_d = v_adm + alpha v_h`` (Eq. 1-3).
+* :class:`AdmittancePolicy` (the paper's baseline): ``v_d = v_adm`` (Eq. 1).
+* :class:`SB3Policy`: a stable-baselines3 model, alone or as a residual on top of the ACI.
+
+Sign convention: ``f_ee_world`` is the force the object exerts on the robot's hand (tared), so
+a human pulling the object away from the robot gives a force pointing toward the human and
+``v_adm`` moves the robot with the pull.
+
+``act`` returns a new array the caller owns; the filters underneath update in place.
+The env clips every action to its documented bound, :data:`V_D_LIMIT`; policies do not.
+"""
+
+from __future__ import annotations
+
+import math
+import pickle
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from cocarry_env.errors import ConfigError, UnknownNameError
+from controllers.aci import ACIConfig, ReferenceGenerator
+from controllers.admittance import (
+    AdmittanceConfig,
+    AdmittanceFilter,
+    ControllerInputError,
+    check_dt,
+)
+from controllers.observation import OBS_SIZE, OBS_SLICES
+
+V_D_LIMIT: float = 0.5
+"""The env's documented bound on each component of the action v_d [m/s]."""
+
+_F = OBS_SLICES["f_ee_world"]
+_VH = OBS_SLICES["v_h_world"]
+_AGE = OBS_SLICES["v_h_age"].start  # a scalar index: obs[_AGE] is a number, not a view
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """What the env and the benchmarks drive: one robot's controller."""
+
+    def reset(self, seed: int | None = None) -> None:
+        """Clear the internal state at the start of an episode.
+
+        Args:
+            seed: for stochastic policies; deterministic ones ignore it.
+        """
+        ...
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Map one observation (OBS_SIZE,) to v_d, the desired end-effector velocity [m/s], (3,)."""
+        ...
+
+
+def _check_obs(obs: np.ndarray) -> np.ndarray:
+    if np.shape(obs) != (OBS_SIZE,):
+        raise ControllerInputError(
+            f"observation must have shape ({OBS_SIZE},), got {np.shape(obs)}"
+        )
+    return obs if isinstance(obs, np.ndarray) else np.asarray(obs, dtype=float)
+
+
+class AdmittancePolicy:
+    """The baseline: v_d = v_adm, Eq. 1 on the wrist force.
+
+    Args:
+        dt: policy period [s] (1 / policy_hz), > 0.
+        config: the admittance parameters (paper defaults).
+    """
+
+    def __init__(self, dt: float, config: AdmittanceConfig | None = None) -> None:
+        self.dt = check_dt(dt)
+        self.filter = AdmittanceFilter(config)
+
+    @property
+    def v_adm(self) -> np.ndarray:
+        """The latest admittance velocity [m/s], (3,); read-only view."""
+        return self.filter.v_adm
+
+    def reset(self, seed: int | None = None) -> None:
+        """Bring the filter to rest (``seed`` is unused: the policy is deterministic)."""
+        self.filter.reset()
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """v_d = v_adm(f_ee_world) [m/s], (3,)."""
+        obs = _check_obs(obs)
+        return self.filter.update(obs[_F], self.dt).copy()
+
+
+class ACIPolicy:
+    """The paper's ACI: admittance (Eq. 1) then the Reference Generator (Eq. 2, 3).
+
+    Args:
+        dt: policy period [s] (1 / policy_hz), > 0; also the window's sample time.
+        admittance: Eq. 1 parameters.
+        aci: Eq. 2 and 3 parameters and options.
+    """
+
+    def __init__(
+        self, dt: float, admittance: AdmittanceConfig | None = None, aci: ACIConfig | None = None
+    ) -> None:
+        self.dt = check_dt(dt)
+        self.filter = AdmittanceFilter(admittance)
+        self.reference = ReferenceGenerator(aci, dt=self.dt)
+
+    @property
+    def alpha(self) -> float:
+        """The adaptive index of the latest step [-], in [0, 1]."""
+        return self.reference.alpha
+
+    @property
+    def v_adm(self) -> np.ndarray:
+        """The latest admittance velocity [m/s], (3,); read-only view."""
+        return self.filter.v_adm
+
+    def reset(self, seed: int | None = None) -> None:
+        """Clear the filter and alpha's window (``seed`` unused: deterministic)."""
+        self.filter.reset()
+        self.reference.reset()
+
+    def _v_d(self, obs: np.ndarray) -> np.ndarray:
+        v_adm = self.filter.update(obs[_F], self.dt)
+        return self.reference.update(v_adm, obs[_VH], self.dt, v_h_age=float(obs[_AGE]))
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """v_d = v_adm + alpha v_h [m/s], (3,) (Eq. 3)."""
+        return self._v_d(_check_obs(obs)).copy()
+
+
+_SB3_ALGOS: tuple[str, ...] = ("A2C", "DDPG", "PPO", "SAC", "TD3")
+
+
+class SB3Policy:
+    """A stable-baselines3 model as a policy; its action in [-1, 1]^3 is scaled to m/s.
+
+    ``v_d = action_scale * clip(a, -1, 1)``, or with ``residual=True``
+    ``v_d = v_d_ACI + action_scale * clip(a, -1, 1)`` (the ACI reads the raw observation).
+    The model is duck-typed (anything with ``predict(obs, deterministic=...)``), so this class
+    needs stable-baselines3 only in :meth:`load`.
+
+    Args:
+        model: a trained model (``predict`` returning ``(action, state)``).
+        vec_normalize: a ``VecNormalize`` (or anything with ``normalize_obs``) whose saved
+            statistics normalise the observation before ``predict``; None for none.
+        deterministic: passed to ``predict``.
+        residual: add the action to an internal :class:`ACIPolicy`'s v_d.
+        dt: policy period [s]; required when ``residual`` is True.
+        action_scale: m/s per unit of action [m/s], > 0; default :data:`V_D_LIMIT`.
+        admittance: Eq. 1 parameters of the residual's ACI.
+        aci: Eq. 2, 3 parameters of the residual's ACI.
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        vec_normalize: Any | None = None,
+        deterministic: bool = True,
+        residual: bool = False,
+        dt: float | None = None,
+        *,
+        action_scale: float = V_D_LIMIT,
+        admittance: AdmittanceConfig | None = None,
+        aci: ACIConfig | None = None,
+    ) -> None:
+        if not callable(getattr(model, "predict", None)):
+            raise ConfigError(
+                f"model must have a predict(obs, deterministic) method, got {model!r}"
+            )
+        if vec_normalize is not None and not callable(
+            getattr(vec_normalize, "normalize_obs", None)
+        ):
+            raise ConfigError("vec_normalize must be a VecNormalize (with normalize_obs) or None")
+        try:
+            scale = float(action_scale)
+        except (TypeError, ValueError):
+            scale = math.nan
+        if not (math.isfinite(scale) and scale > 0):
+            raise ConfigError(
+                f"action_scale must be finite and in (0, inf) [m/s], got {action_scale!r}"
+            )
+        if residual and dt is None:
+            raise ConfigError("dt [s] is required when residual=True (the ACI's sample time)")
+        self.model = model
+        self.vec_normalize = vec_normalize
+        self.deterministic = bool(deterministic)
+        self.residual = bool(residual)
+        self.action_scale = scale
+        self.dt = None if dt is None else check_dt(dt)
+        self.base = ACIPolicy(self.dt, admittance, aci) if residual else None  # type: ignore[arg-type]
+
+    @classmethod
+    def load(
+        cls,
+        path: str | Path,
+        *,
+        algo: str = "PPO",
+        vec_normalize_path: str | Path | None = None,
+        device: str = "cpu",
+        **kwargs: Any,
+    ) -> SB3Policy:
+        """Load a saved model (and VecNormalize statistics) with stable-baselines3.
+
+        Only load files you trust: both formats use pickle.
+
+        Args:
+            path: the ``model.save`` zip.
+            algo: the algorithm class name, one of A2C, DDPG, PPO, SAC, TD3.
+            vec_normalize_path: a file written by ``VecNormalize.save``, or None.
+            device: torch device for the model.
+            **kwargs: passed to the constructor (deterministic, residual, dt, ...).
+        """
+        if algo not in _SB3_ALGOS:
+            raise UnknownNameError(f"unknown SB3 algorithm {algo!r}; valid: {list(_SB3_ALGOS)}")
+        import stable_baselines3  # optional dependency: imported only here
+
+        model = getattr(stable_baselines3, algo).load(str(path), device=device)
+        vec_normalize = None
+        if vec_normalize_path is not None:
+            # VecNormalize.load needs a VecEnv only to re-wrap it; the statistics are the pickle
+            with open(vec_normalize_path, "rb") as fh:
+                vec_normalize = pickle.load(fh)
+            vec_normalize.training = False
+        return cls(model, vec_normalize, **kwargs)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Clear the residual's ACI; with ``deterministic=False`` and a seed, seed the model.
+
+        ``model.set_random_seed`` seeds Python, NumPy and PyTorch globally (SB3's behaviour).
+        """
+        if self.base is not None:
+            self.base.reset()
+        if seed is not None and not self.deterministic and hasattr(self.model, "set_random_seed"):
+            self.model.set_random_seed(seed)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """v_d [m/s], (3,), from the model's action (plus the ACI's v_d if residual)."""
+        obs = _check_obs(obs)
+        obs_in = obs if self.vec_normalize is None else self.vec_normalize.normalize_obs(obs)
+        action, _ = self.model.predict(obs_in, deterministic=self.deterministic)
+        a = np.array(action, dtype=float).reshape(-1)  # a fresh array: returned to the caller
+        if a.shape != (3,):
+            raise ConfigError(
+                f"the model's action has {a.size} entries, expected 3 (v_d in [-1, 1]^3)"
+            )
+        if not np.all(np.isfinite(a)):
+            raise ControllerInputError(f"the model returned a non-finite action {a!r}")
+        np.clip(a, -1.0, 1.0, out=a)
+        a *= self.action_scale
+        if self.base is not None:
+            a += self.base._v_d(obs)
+        return a
+
+
+POLICY_NAMES: tuple[str, ...] = ("aci", "admittance")
+
+
+def make_policy(name: str, dt: float, **kwargs: Any) -> Policy:
+    """Build a named model-free policy.
+
+    Args:
+        name: ``"aci"`` (:class:`ACIPolicy`) or ``"admittance"`` (:class:`AdmittancePolicy`).
+        dt: policy period [s].
+        **kwargs: passed on (``admittance=``/``aci=`` for "aci", ``config=`` for "admittance").
+
+    Raises:
+        UnknownNameError: ``name`` is not one of :data:`POLICY_NAMES`.
+    """
+    if name == "aci":
+        return ACIPolicy(dt, **kwargs)
+    if name == "admittance":
+        return AdmittancePolicy(dt, **kwargs)
+    raise UnknownNameError(f"unknown policy {name!r}; valid: {list(POLICY_NAMES)}")
