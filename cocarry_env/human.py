@@ -1,0 +1,110 @@
+"""The simulated human partner: walks the intended path and pushes on the object compliantly.
+
+The torso is pulled along :class:`~cocarry_env.path.HumanPath` by the legs' impedance
+(position actuators with the configured stiffness and damping, velocity fed forward so
+``F = K (x_plan - x) + D (v_plan - v)``). Each attachment point (two hands on the closet, two
+shoulders under the straps) is a small mass on the torso pulled to its nominal place by an
+arm/shoulder impedance. The force in that impedance is what the human applies to the object:
+it grows when the robots lag, and it is bounded by ``HumanConfig.max_force``.
+
+The static load (the human's share of the object's weight) is found while the scene settles
+by slowly integrating the attachment points back to their nominal places, then frozen: the
+human holds the weight with a constant effort, and the reported interaction force is the
+impedance force minus that holding effort (tared like the robots' wrist sensors).
+
+Hooks follow dm_control's pattern: ``initialize_episode``, ``settle_substep``,
+``before_substep``; randomness is not used here.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from cocarry_env.config import HumanConfig
+from cocarry_env.path import HumanPath
+from cocarry_env.scene import HUMAN_PREFIX, SceneLayout
+
+_AXES = ("x", "y", "z")
+_HOLD_GAIN = 5.0  # [1/s] integral rate that finds the holding effort while settling
+
+
+class Human:
+    """Drives the human's actuators and reads its motion and effort.
+
+    Args:
+        model: the compiled scene.
+        layout: the scene layout (torso start, attachment point names).
+        config: the human's parameters (path included).
+    """
+
+    def __init__(self, model: mujoco.MjModel, layout: SceneLayout, config: HumanConfig) -> None:
+        self.config = config
+        self.path = HumanPath(config.path)
+        self.torso0 = np.asarray(layout.torso0, dtype=float)
+        self.effectors = layout.effectors
+        jid = [model.joint(HUMAN_PREFIX + a).id for a in _AXES]
+        self._torso_qpos = np.array([model.jnt_qposadr[j] for j in jid])
+        self._torso_qvel = np.array([model.jnt_dofadr[j] for j in jid])
+        self._torso_act = np.array([model.actuator(HUMAN_PREFIX + f"torso_{a}").id for a in _AXES])
+        eff_joints = [[model.joint(HUMAN_PREFIX + f"{e}_{a}").id for a in _AXES] for e in self.effectors]
+        self._eff_qvel = np.array([[model.jnt_dofadr[j] for j in row] for row in eff_joints])
+        self._eff_qpos = np.array([[model.jnt_qposadr[j] for j in row] for row in eff_joints])
+        self._eff_act = np.array([[model.actuator(HUMAN_PREFIX + f"{e}_{a}").id for a in _AXES]
+                                  for e in self.effectors])
+        self._eff_site = np.array([model.site(HUMAN_PREFIX + e).id for e in self.effectors])
+        self._kp = model.actuator_gainprm[self._eff_act, 0]  # (E, 3) attachment stiffness [N/m]
+        kp_torso = model.actuator_gainprm[self._torso_act, 0]
+        kv_torso = -model.actuator_biasprm[self._torso_act, 2]
+        self._lead = kv_torso / kp_torso  # velocity feed-forward through the target [s]
+        self.hold = np.zeros((len(self.effectors), 3))
+        self._plan_p = np.zeros(3)
+        self._plan_v = np.zeros(3)
+        self._pos = np.zeros((len(self.effectors), 3))
+        self._vel = np.zeros((len(self.effectors), 3))
+        self._force = np.zeros((len(self.effectors), 3))
+
+    @property
+    def region_names(self) -> tuple[str, ...]:
+        return self.effectors
+
+    def initialize_episode(self, data: mujoco.MjData) -> None:
+        """Stand still at the start, holding nothing yet."""
+        self.hold[:] = 0.0
+        data.ctrl[self._torso_act] = self.torso0
+        data.ctrl[self._eff_act] = 0.0
+
+    def settle_substep(self, data: mujoco.MjData, dt: float) -> None:
+        """While the scene settles: stand still and learn the effort that holds the load."""
+        data.ctrl[self._torso_act] = self.torso0
+        self.hold -= _HOLD_GAIN * dt * self._kp * data.qpos[self._eff_qpos]
+        data.ctrl[self._eff_act] = self.hold / self._kp
+
+    def before_substep(self, data: mujoco.MjData, t: float) -> None:
+        """Set the legs' targets for episode time ``t`` [s] (0 at the start of the path)."""
+        self.path.position(t, out=self._plan_p)
+        self.path.velocity(t, out=self._plan_v)
+        data.ctrl[self._torso_act] = self.torso0 + self._plan_p + self._lead * self._plan_v
+        data.ctrl[self._eff_act] = self.hold / self._kp
+
+    def planned_position(self, t: float) -> np.ndarray:
+        """The torso's intended position at time ``t`` [m]."""
+        return self.torso0 + self.path.position(t)
+
+    def attachment_positions(self, data: mujoco.MjData) -> np.ndarray:
+        """World positions of the hands (or shoulders), (E, 3) [m]; a view, copy to keep."""
+        np.copyto(self._pos, data.site_xpos[self._eff_site])
+        return self._pos
+
+    def attachment_velocities(self, data: mujoco.MjData) -> np.ndarray:
+        """World velocities of the hands (or shoulders), (E, 3) [m/s]: torso plus arm motion."""
+        np.add(data.qvel[self._torso_qvel][None, :], data.qvel[self._eff_qvel], out=self._vel)
+        return self._vel
+
+    def interaction_forces(self, data: mujoco.MjData) -> np.ndarray:
+        """Force each attachment point applies to the object beyond holding its load, (E, 3) [N]."""
+        np.subtract(data.actuator_force[self._eff_act], self.hold, out=self._force)
+        return self._force
+
+    def torso_position(self, data: mujoco.MjData) -> np.ndarray:
+        return data.qpos[self._torso_qpos].copy()
