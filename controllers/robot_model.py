@@ -104,22 +104,26 @@ def update_state(model: RobotModel, state: RobotState, q: np.ndarray, v: np.ndar
     """Fill ``state`` from joint positions and velocities with one Pinocchio pass.
 
     ``computeAllTerms`` gives M, nle, g and all joint Jacobians together; the frame quantities
-    are then read from the same data without another kinematics pass.
+    are then read from the same data without another kinematics pass. This runs every physics
+    tick for every robot, so it only copies into the state's preallocated arrays.
     """
-    pm, pd = model.pin_model, state.pin_data
+    pm, pd, fid = model.pin_model, state.pin_data, model.ee_frame_id
     state.q[:] = q
     state.v[:] = v
     pin.computeAllTerms(pm, pd, state.q, state.v)
-    pin.updateFramePlacement(pm, pd, model.ee_frame_id)
-    frame = pd.oMf[model.ee_frame_id]
+    pin.updateFramePlacement(pm, pd, fid)
+    frame = pd.oMf[fid]
     state.p_world_ee[:] = frame.translation
     state.R_world_ee[:] = frame.rotation
-    state.J_ee_world[:] = pin.getFrameJacobian(
-        pm, pd, model.ee_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-    )
-    state.twist_ee_world[:] = state.J_ee_world @ state.v
-    # computeAllTerms fills only the upper triangle of M.
-    state.M[:] = np.triu(pd.M) + np.triu(pd.M, 1).T
+    J = state.J_ee_world
+    J[:] = pin.getFrameJacobian(pm, pd, fid, _LWA)
+    np.matmul(J, state.v, out=state.twist_ee_world)
+    # Pinocchio 4's computeAllTerms fills the whole symmetric M (checked against MuJoCo's
+    # full mass matrix in tests/test_robot.py).
+    state.M[:] = pd.M
     state.nle[:] = pd.nle
     state.g[:] = pd.g
     return state
+
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED

@@ -1,0 +1,490 @@
+"""Kairos's weighted whole-body closed-loop inverse kinematics (paper Section III-B, L_1, L_2).
+
+First task (paper's L_1), a dense QP in the joint velocities ``qdot`` (n_b + n_a):
+
+    L_1 = ||xdot_d + K (x_d - x) - J qdot||^2_{W_1} + ||k qdot||^2_{W_2}
+    min_qdot 1/2 qdot^T P qdot + g^T qdot,   lb <= qdot <= ub,
+    P = J^T W_1 J + k^2 W_2,    g = -J^T W_1 u,    u = xdot_d + K_eff (x_d - x).
+
+(L_1 / 2 expanded; the constant is dropped.) Without active bounds the minimiser is the
+weighted damped least-squares solution ``qdot = J^+ u`` with
+
+    J^+ = (J^T W_1 J + k^2 W_2)^-1 J^T W_1 = W_2^-1 J^T (J W_2^-1 J^T + k^2 W_1^-1)^-1
+
+(push-through identity), which the tests check the QP against.
+
+Bounds: per joint ``lb = max(-v_max, (q_min - q)/dt)``, ``ub = min(v_max, (q_max - q)/dt)``
+(kept ordered if ``q`` is already outside its range), with ``q`` the configuration being
+commanded: the measured base pose and the arm's integrated position target.
+
+Gain ``K`` and its units. The paper's ``K = diag(0.1 x3, 0.01 x3)`` multiplies the pose error
+inside a velocity, so read literally it is in 1/s, giving 10 s and 100 s time constants:
+an offset (position-servo sag under load, a push through the object) would be corrected
+over tens of seconds. We read it instead as the fraction of the pose error corrected per
+control tick, the usual discrete CLIK form ``q_{k+1} = q_k + J^+ (xdot_d dt + K e_k)``, i.e.
+``K_eff = K / dt`` = 100/s (position) and 10/s (orientation) at 1 kHz. With ``K`` < 1 per tick
+the discrete error map ``e <- (1 - K) e`` is stable, and the error of a unit step halves in
+about 7 ticks. In a kinematic closed-loop check with first-order servo lags (arm 5-50 ms,
+base 20-100 ms) this reading tracked a 0.36 m/s reference within 0.4 mm and removed a 0.01 rad
+joint offset within ~50 ms, without oscillation; read as 1/s the same numbers lagged by
+5-29 mm and still held a few mm of offset seconds after the reference stopped.
+``K_unit="per_second"`` uses the paper's numbers as 1/s instead.
+
+Damping factor ``k`` from the arm's manipulability ``w = sqrt(det(J_a J_a^T))`` (Yoshikawa
+1985; ``J_a`` = the arm's 6 columns of J) with the singularity-robust law of Nakamura and
+Hanafusa (1986, "Inverse kinematic solutions with singularity robustness for robot
+manipulator control", ASME J. Dyn. Syst. Meas. Control 108(3):163-171), the
+manipulability-based variant also discussed by Chiaverini (1997, "Singularity-robust
+task-priority redundancy resolution for real-time kinematic control of robot manipulators",
+IEEE Trans. Robot. Autom. 13(3):398-410, who prefers the smallest singular value):
+
+    k = k_min + k_0 (1 - w / w_0)^2   if w < w_0,     k = k_min   otherwise.
+
+(Nakamura-Hanafusa put ``k_0 (1 - w/w_0)^2`` on the damping of ``J J^T + lambda I``; here that
+shape is given to the paper's ``k``, whose square multiplies ``W_2``.) ``k_min > 0`` keeps the
+QP strictly convex and well conditioned away from singularities (ProxSuite lost accuracy with
+regularisation ~1e-3, see NOTES).
+
+Second task (paper's L_2 = ||q_0 - q||^2_{W_3}): its negative gradient, scaled by a gain,
+``qdot_0 = gain * 2 W_3 (q_0 - q)`` [rad/s], is projected onto the null space of the first
+task with ``N = I - J^+ J`` (``J^+`` the same weighted damped pseudo-inverse as the QP's, so
+``J N`` is of order ``k^2`` and vanishes as ``k -> 0``), added to the QP solution, and the sum is
+clipped to the same bounds (a clipped joint may then leak a little into the task; the QP
+solution itself always respects them). ``q_0`` of the arm is the model's ``q_home``; the base
+rows of ``W_3`` are 0 in the paper, so the base is left free and moves to let the arm return
+home.
+
+Solver: one ``proxsuite.proxqp.dense.QP`` (n = n_b + n_a, box constraints only) per episode,
+created at ``reset``, ``init`` on the first tick and ``update(H, g, l_box, u_box)`` afterwards,
+warm-started from the previous tick (``WARM_START_WITH_PREVIOUS_RESULT``, set before ``init``:
+in 0.8.0 setting it between ``init`` and the first ``solve`` segfaults), ``eps_abs = 1e-9``,
+``eps_rel = 0``. The cost is not rescaled: dividing it by max(W_1) made the absolute
+tolerance loose and cost accuracy. By default the answer is then polished on its active set
+(exact and deterministic); ``qp_shortcut`` skips ProxQP on ticks where no bound binds.
+
+Outputs: joint velocities; the base gets velocity commands, the arm (UR position servos) gets
+an internally integrated position target ``q_a <- q_a + qdot_a dt`` (started at ``reset`` from
+the measured arm joints, kept inside the joint limits) plus the velocity as feed-forward.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+import numpy as np
+from proxsuite import proxqp
+from scipy.linalg.lapack import dpotrf, dpotrs
+
+from cocarry_env.errors import ConfigError, SimulationError
+from controllers.robot_model import N_BASE, RobotModel, RobotState
+from controllers.wbc.reference import (
+    CartesianReference,
+    ControllerInputError,
+    ControllerNotResetError,
+    pose_error,
+)
+
+__all__ = [
+    "ClikCommand",
+    "ClikConfig",
+    "ClikController",
+    "ClikQP",
+    "damping_factor",
+    "manipulability",
+]
+
+_PAPER_K = (0.1, 0.1, 0.1, 0.01, 0.01, 0.01)
+_ACTIVE_TOL = 1e-7  # a bound counts as active within this [m/s, rad/s] when polishing; also
+# the largest change the polish may make when no bound is active
+_FEAS_TOL = 1e-9  # bound violation accepted from the polished solve [m/s, rad/s]
+_DUAL_TOL = 1e-7  # relative sign tolerance on the bound multipliers
+_PAPER_W_1 = tuple(100.0 * w for w in (10.0, 10.0, 10.0, 5.0, 5.0, 5.0))
+
+
+def _tuple(name: str, value: object, length: int | None, positive: bool) -> tuple[float, ...]:
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{name} must be a sequence of floats, got {value!r}") from exc
+    if length is not None and arr.shape != (length,):
+        raise ConfigError(f"{name} must have {length} entries, got {arr.size}")
+    ok = (arr > 0).all() if positive else (arr >= 0).all()
+    if not (np.isfinite(arr).all() and ok):
+        raise ConfigError(f"{name} must be finite and {'> 0' if positive else '>= 0'}, "
+                          f"got {arr.tolist()}")
+    return tuple(float(x) for x in arr)
+
+
+def _positive(name: str, value: float, allow_zero: bool = False) -> None:
+    if not (np.isfinite(value) and (value >= 0 if allow_zero else value > 0)):
+        raise ConfigError(f"{name} must be {'>= 0' if allow_zero else '> 0'}, got {value!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ClikConfig:
+    """Parameters of the Kairos whole-body CLIK (defaults: paper Sec. IV-B).
+
+    Diagonal matrices are given by their diagonals; the ``n_b + n_a`` sized ones default to
+    the paper's pattern for the robot they are used with.
+
+    Attributes:
+        K: pose-error gain, (6,), paper's numbers; units set by ``K_unit``.
+        K_unit: ``"per_tick"`` (default: ``K_eff = K / dt`` [1/s]) or ``"per_second"``
+            (``K_eff = K`` [1/s]).
+        W_1: task weights (6,) [-].
+        W_2: damping weights (n_b + n_a,); None: ``(10 x n_b, 0.5 x n_a)``.
+        W_3: posture weights (n_b + n_a,), >= 0; None: ``(0 x n_b, 1 x n_a)``.
+        q_0_arm: posture target of the arm [rad], (n_a,); None: the model's ``q_home``.
+        null_space_gain: gain on ``-grad L_2 = 2 W_3 (q_0 - q)`` [1/s].
+        damping_min: ``k_min`` [-], > 0.
+        damping_max: ``k_0``, the extra damping reached at w = 0 [-], >= 0.
+        manipulability_threshold: ``w_0`` [m^3-like units of sqrt(det(J_a J_a^T))], > 0.
+        eps_abs: ProxQP absolute tolerance.
+        max_iter: ProxQP iteration cap.
+        qp_shortcut: if True, ``solve_qp`` first computes the unconstrained minimiser
+            ``P^-1 (-g)`` (one Cholesky of P, which the null-space step needs anyway) and calls
+            ProxQP only when that point violates a bound; a feasible unconstrained minimiser of
+            a strictly convex QP is its solution, so the answers agree to ProxQP's tolerance.
+            Off by default (ProxQP every tick, warm-started).
+        polish: if True, ProxQP's answer is refined by one exact solve on the active set it
+            found (the free joints solve ``H_FF x_F = -(g_F + H_FA x_A)``), kept only if it
+            passes the KKT checks. This makes the answer exact to round-off and deterministic:
+            ProxQP 0.8.0's own results differ by ~1e-13 between QP objects fed the same data,
+            which would break bitwise seed reproducibility of episodes.
+    """
+
+    K: tuple[float, ...] = _PAPER_K
+    K_unit: Literal["per_tick", "per_second"] = "per_tick"
+    W_1: tuple[float, ...] = _PAPER_W_1
+    W_2: tuple[float, ...] | None = None
+    W_3: tuple[float, ...] | None = None
+    q_0_arm: tuple[float, ...] | None = None
+    null_space_gain: float = 0.5
+    damping_min: float = 0.1
+    damping_max: float = 2.0
+    manipulability_threshold: float = 0.02
+    eps_abs: float = 1e-9
+    max_iter: int = 1000
+    qp_shortcut: bool = False
+    polish: bool = True
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        s(self, "K", _tuple("K", self.K, 6, positive=True))
+        if self.K_unit not in ("per_tick", "per_second"):
+            raise ConfigError(f"K_unit must be 'per_tick' or 'per_second', got {self.K_unit!r}")
+        s(self, "W_1", _tuple("W_1", self.W_1, 6, positive=True))
+        if self.W_2 is not None:
+            s(self, "W_2", _tuple("W_2", self.W_2, None, positive=True))
+        if self.W_3 is not None:
+            s(self, "W_3", _tuple("W_3", self.W_3, None, positive=False))
+        if self.q_0_arm is not None:
+            arr = np.asarray(self.q_0_arm, dtype=float).reshape(-1)
+            if not np.isfinite(arr).all():
+                raise ConfigError(f"q_0_arm must be finite, got {arr.tolist()}")
+            s(self, "q_0_arm", tuple(float(x) for x in arr))
+        _positive("null_space_gain", self.null_space_gain, allow_zero=True)
+        _positive("damping_min", self.damping_min)
+        _positive("damping_max", self.damping_max, allow_zero=True)
+        _positive("manipulability_threshold", self.manipulability_threshold)
+        _positive("eps_abs", self.eps_abs)
+        if not (isinstance(self.max_iter, int) and self.max_iter > 0):
+            raise ConfigError(f"max_iter must be a positive int, got {self.max_iter!r}")
+
+
+class ClikQP(NamedTuple):
+    """The first task's QP ``min 1/2 x^T H x + g^T x, lb <= x <= ub`` (x = qdot [m/s, rad/s]).
+
+    The arrays are the controller's buffers: valid until its next ``build_qp``.
+    """
+
+    H: np.ndarray
+    g: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    damping: float
+    manipulability: float
+
+
+class ClikCommand(NamedTuple):
+    """One tick's command to Kairos (fresh arrays, safe to keep).
+
+    Attributes:
+        joint_velocity: whole-body joint velocities ``qdot_d`` [m/s, rad/s], (nv,).
+        base_velocity: base velocity command ``[vx, vy, yaw rate]``, world, (3,).
+        arm_position_target: integrated arm joint targets [rad], (n_a,).
+        arm_velocity: arm joint velocities (servo feed-forward) [rad/s], (n_a,).
+    """
+
+    joint_velocity: np.ndarray
+    base_velocity: np.ndarray
+    arm_position_target: np.ndarray
+    arm_velocity: np.ndarray
+
+
+def manipulability(J_arm: np.ndarray) -> float:
+    """Yoshikawa's manipulability ``sqrt(det(J_a J_a^T))`` of a 6 x n_a Jacobian (0 if singular)."""
+    c, info = dpotrf(J_arm.dot(J_arm.T), lower=0, clean=0)
+    if info != 0:
+        return 0.0
+    w = 1.0  # det(U^T U) = prod(diag(U))^2
+    for i in range(c.shape[0]):
+        w *= c[i, i]
+    return abs(float(w))
+
+
+def damping_factor(w: float, k_min: float, k_0: float, w_0: float) -> float:
+    """Nakamura-Hanafusa (1986) law with a floor: ``k_min + k_0 (1 - w/w_0)^2`` if w < w_0.
+
+    Args:
+        w: manipulability of the arm (see :func:`manipulability`).
+        k_min: floor of the damping factor (> 0 keeps the QP well conditioned).
+        k_0: extra damping reached at w = 0.
+        w_0: manipulability below which the extra damping starts.
+
+    Returns:
+        the damping factor ``k`` [-] (the paper's k; ``k^2`` multiplies ``W_2``).
+    """
+    if w >= w_0:
+        return k_min
+    r = 1.0 - w / w_0
+    return k_min + k_0 * r * r
+
+
+class ClikController:
+    """Weighted whole-body CLIK of Kairos: a warm-started ProxQP first task plus a null-space
+    posture task (paper Sec. III-B).
+
+    Protocol: ``reset(state)`` once per episode (creates the QP and the arm's position target),
+    then ``compute(state, reference, dt)`` every physics tick. ``build_qp`` / ``solve_qp`` /
+    ``null_space_velocity`` expose the three steps for testing.
+
+    Args:
+        model: the robot (base joints first, then the arm).
+        config: parameters; None uses the paper's values.
+    """
+
+    def __init__(self, model: RobotModel, config: ClikConfig | None = None) -> None:
+        self.model = model
+        self.config = cfg = config if config is not None else ClikConfig()
+        nv, na = model.nv, model.n_arm
+        self._K = np.array(cfg.K)
+        self._w_1 = np.array(cfg.W_1)
+        w_2 = cfg.W_2 if cfg.W_2 is not None else (10.0,) * N_BASE + (0.5,) * na
+        w_3 = cfg.W_3 if cfg.W_3 is not None else (0.0,) * N_BASE + (1.0,) * na
+        if len(w_2) != nv:
+            raise ConfigError(f"W_2 must have n_b + n_a = {nv} entries, got {len(w_2)}")
+        if len(w_3) != nv:
+            raise ConfigError(f"W_3 must have n_b + n_a = {nv} entries, got {len(w_3)}")
+        self._w_2 = np.array(w_2)
+        self._w_3 = np.array(w_3)
+        q_0_arm = model.q_home if cfg.q_0_arm is None else np.array(cfg.q_0_arm)
+        if q_0_arm.shape != (na,):
+            raise ConfigError(f"q_0_arm must have n_a = {na} entries, got {q_0_arm.size}")
+        self._q_0 = np.zeros(nv)
+        self._q_0[N_BASE:] = q_0_arm
+        self._v_max = np.array(model.v_max, dtype=float)
+        if self._v_max.shape != (nv,) or not (np.isfinite(self._v_max).all()
+                                              and (self._v_max > 0).all()):
+            raise ConfigError(f"model.v_max must be finite, > 0 and of shape ({nv},)")
+        self._q_min = np.array(model.q_min, dtype=float)
+        self._q_max = np.array(model.q_max, dtype=float)
+        # The cheap bounds below assume q inside its limits: true for the arm target (clipped at
+        # reset, then kept inside by the bounds) and for an unlimited base.
+        self._guard_bounds = bool(np.isfinite(self._q_min[:N_BASE]).any()
+                                  or np.isfinite(self._q_max[:N_BASE]).any())
+        # Buffers.
+        self._e = np.zeros(6)
+        self._H = np.zeros((nv, nv))
+        self._H_diag = np.einsum("ii->i", self._H)  # writable view of diag(H)
+        self._g = np.zeros(nv)
+        self._lb = np.zeros(nv)
+        self._ub = np.zeros(nv)
+        self._qs = np.zeros(nv)
+        self._q_cmd = np.zeros(nv)  # [measured base pose, integrated arm target]
+        self._w1J = np.zeros((6, nv))
+        self._w_1_col = self._w_1[:, None].copy()
+        self._ns_gain = (2.0 * cfg.null_space_gain) * self._w_3
+        self._ns_active = bool((self._ns_gain > 0).any())
+        self._v_max_neg = -self._v_max
+        self._dt = -1.0
+        self._k = cfg.damping_min
+        self._P_chol: np.ndarray | None = None  # Cholesky factor of this tick's P, lazily
+        self._qp: proxqp.dense.QP | None = None
+        self._qp_initialised = False
+        self.solver_failures = 0  # ticks where ProxQP did not report SOLVED (closed form used)
+        self.qp_calls = 0  # ticks that called ProxQP (all of them unless qp_shortcut)
+
+    # ----------------------------------------------------------------------------- protocol
+    def reset(self, state: RobotState) -> None:
+        """Start an episode: new QP (cold, deterministic), arm target = measured arm joints
+        (clipped into the joint limits)."""
+        np.clip(state.q, self._q_min, self._q_max, out=self._q_cmd)
+        self._q_cmd[:N_BASE] = state.q[:N_BASE]
+        qp = proxqp.dense.QP(self.model.nv, 0, 0, True)
+        st = qp.settings
+        st.eps_abs = self.config.eps_abs
+        st.eps_rel = 0.0
+        st.max_iter = self.config.max_iter
+        st.verbose = False
+        # proxsuite 0.8.0 segfaults if this is set after init() but before the first solve();
+        # set it before init(), which is safe.
+        st.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        self._qp = qp
+        self._qp_initialised = False
+        self.solver_failures = 0
+        self.qp_calls = 0
+
+    @property
+    def arm_position_target(self) -> np.ndarray:
+        """The integrated arm joint target [rad], (n_a,) (a copy)."""
+        return self._q_cmd[N_BASE:].copy()
+
+    def task_gain(self, dt: float) -> np.ndarray:
+        """``K_eff`` [1/s], (6,): ``K / dt`` for ``K_unit="per_tick"``, else ``K``."""
+        return self._K / dt if self.config.K_unit == "per_tick" else self._K.copy()
+
+    def _set_dt(self, dt: float) -> None:
+        if not dt > 0:
+            raise ControllerInputError(f"dt must be > 0, got {dt!r}")
+        self._dt = dt
+        inv_dt = 1.0 / dt
+        self._nK_eff = -self.task_gain(dt)
+        self._q_min_dt = self._q_min * inv_dt
+        self._q_max_dt = self._q_max * inv_dt
+        self._inv_dt = inv_dt
+
+    def build_qp(self, state: RobotState, reference: CartesianReference, dt: float) -> ClikQP:
+        """Matrices of the first task's QP for this tick (see the module docstring)."""
+        if self._qp is None:
+            raise ControllerNotResetError("call reset(state) before compute()")
+        if dt != self._dt:
+            self._set_dt(dt)
+        cfg = self.config
+        J = state.J_ee_world
+        q = self._q_cmd
+        q[:N_BASE] = state.q[:N_BASE]
+        # -u = -(xdot_d + K_eff (x_d - x))
+        nu = pose_error(reference.p_world_d, reference.R_world_d, state.p_world_ee,
+                        state.R_world_ee, self._e)
+        nu *= self._nK_eff
+        nu -= reference.twist_d
+        # Damping factor from the arm's manipulability.
+        w = manipulability(J[:, N_BASE:])
+        k = damping_factor(w, cfg.damping_min, cfg.damping_max, cfg.manipulability_threshold)
+        self._k = k
+        # P = J^T W_1 J + k^2 W_2,  g = -J^T W_1 u
+        w1J = self._w1J
+        np.multiply(self._w_1_col, J, out=w1J)
+        np.matmul(J.T, w1J, out=self._H)
+        self._H_diag += (k * k) * self._w_2
+        np.matmul(nu, w1J, out=self._g)
+        # Velocity bounds, aware of the position limits.
+        lb, ub, qs = self._lb, self._ub, self._qs
+        np.multiply(q, self._inv_dt, out=qs)
+        np.subtract(self._q_min_dt, qs, out=lb)
+        np.maximum(lb, self._v_max_neg, out=lb)
+        np.subtract(self._q_max_dt, qs, out=ub)
+        np.minimum(ub, self._v_max, out=ub)
+        if self._guard_bounds:  # q may be outside its range: keep lb <= ub, |bounds| <= v_max
+            np.minimum(lb, self._v_max, out=lb)
+            np.maximum(ub, self._v_max_neg, out=ub)
+        self._P_chol = None
+        return ClikQP(self._H, self._g, lb, ub, k, w)
+
+    def _factor(self) -> np.ndarray:
+        if self._P_chol is None:
+            c, info = dpotrf(self._H, lower=0, clean=0)
+            if info != 0:  # k_min > 0 makes P > 0; only non-finite input gets here
+                raise SimulationError("CLIK Hessian is not positive definite (non-finite state?)")
+            self._P_chol = c
+        return self._P_chol
+
+    def solve_qp(self, problem: ClikQP) -> np.ndarray:
+        """Solve the first task's QP with ProxQP, warm-started from the previous tick.
+
+        Returns:
+            ``qdot`` (nv,) (a new array). If ProxQP does not report SOLVED, the closed form
+            ``P^-1 (-g)`` clipped to the bounds is returned and ``solver_failures`` is
+            incremented.
+        """
+        qp = self._qp
+        if qp is None:
+            raise ControllerNotResetError("call reset(state) before compute()")
+        if self.config.qp_shortcut and problem.H is self._H:
+            x = dpotrs(self._factor(), problem.g, lower=0)[0]
+            np.negative(x, out=x)
+            if (x >= problem.lb).all() and (x <= problem.ub).all():
+                return x
+        self.qp_calls += 1
+        if self._qp_initialised:
+            qp.update(H=problem.H, g=problem.g, l_box=problem.lb, u_box=problem.ub)
+        else:
+            qp.init(problem.H, problem.g, None, None, None, None, None, problem.lb, problem.ub)
+            self._qp_initialised = True
+        qp.solve()
+        if qp.results.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED:
+            x = qp.results.x.copy()
+            return self._polish(problem, x) if self.config.polish else x
+        self.solver_failures += 1
+        c, _ = dpotrf(problem.H, lower=0, clean=0)
+        x = dpotrs(c, problem.g, lower=0)[0]
+        np.negative(x, out=x)
+        np.minimum(x, problem.ub, out=x)
+        np.maximum(x, problem.lb, out=x)
+        return x
+
+    def _polish(self, problem: ClikQP, x: np.ndarray) -> np.ndarray:
+        """Exact solution on the active set of ``x``, if it satisfies the KKT conditions."""
+        H, g, lb, ub = problem.H, problem.g, problem.lb, problem.ub
+        lo, hi = x - lb, ub - x
+        if lo.min() > _ACTIVE_TOL and hi.min() > _ACTIVE_TOL:  # nothing active: closed form
+            y = dpotrs(self._factor(), g, lower=0)[0] if H is self._H else np.linalg.solve(H, g)
+            np.negative(y, out=y)
+            return y if np.abs(y - x).max() < _ACTIVE_TOL else x  # so y is inside too
+        at_ub = hi <= _ACTIVE_TOL
+        at_lb = lo <= _ACTIVE_TOL
+        y = np.where(at_ub, ub, np.where(at_lb, lb, 0.0))
+        free = ~(at_ub | at_lb)
+        if free.any():
+            y[free] = np.linalg.solve(H[np.ix_(free, free)], -(g[free] + H[free] @ y))
+            if not ((y[free] >= lb[free] - _FEAS_TOL).all()
+                    and (y[free] <= ub[free] + _FEAS_TOL).all()):
+                return x
+        grad = H @ y + g  # = -z_ub on upper-active joints, +z_lb on lower-active ones
+        tol = _DUAL_TOL * (1.0 + np.abs(g).max())
+        if (grad[at_ub] > tol).any() or (grad[at_lb] < -tol).any():
+            return x
+        return y
+
+    def null_space_velocity(self, state: RobotState) -> np.ndarray:
+        """``N qdot_0``, ``qdot_0 = gain 2 W_3 (q_0 - q)``, ``N = I - J^+ J`` [rad/s], (nv,).
+
+        ``J^+ = P^-1 J^T W_1`` is the first task's weighted damped pseudo-inverse with this
+        tick's P (call after ``build_qp``); ``q`` is the commanded configuration. New array.
+        """
+        qdot_0 = np.subtract(self._q_0, self._q_cmd)
+        qdot_0 *= self._ns_gain
+        r = state.J_ee_world.dot(qdot_0).dot(self._w1J)  # J^T W_1 J qdot_0
+        qdot_0 -= dpotrs(self._factor(), r, lower=0)[0]
+        return qdot_0
+
+    def compute(self, state: RobotState, reference: CartesianReference, dt: float) -> ClikCommand:
+        """One control tick: QP first task, null-space posture task, clip, integrate the arm.
+
+        Args:
+            state: the robot's updated state.
+            reference: desired pose and twist of the grasp site.
+            dt: tick length [s] (bounds, ``K_eff`` for ``"per_tick"``, arm integration).
+        """
+        problem = self.build_qp(state, reference, dt)
+        qdot = self.solve_qp(problem)
+        if self._ns_active:
+            qdot += self.null_space_velocity(state)
+        np.minimum(qdot, problem.ub, out=qdot)
+        np.maximum(qdot, problem.lb, out=qdot)
+        # The bounds keep q_arm + qdot_arm dt inside the joint limits (up to round-off).
+        q_arm = self._q_cmd[N_BASE:]
+        q_arm += qdot[N_BASE:] * dt
+        return ClikCommand(qdot, qdot[:N_BASE].copy(), q_arm.copy(), qdot[N_BASE:].copy())
