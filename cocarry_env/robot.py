@@ -17,7 +17,14 @@ import pinocchio as pin
 
 from assets import ASSETS_DIR
 from cocarry_env.errors import SimulationError, UnknownNameError
-from controllers.robot_model import N_BASE, RobotModel, RobotState, make_state, update_state
+from controllers.robot_model import (
+    N_BASE,
+    RobotModel,
+    RobotState,
+    make_state,
+    read_joints,
+    update_state,
+)
 
 ROBOTS_DIR = ASSETS_DIR / "robots"
 BASE_FILE = ROBOTS_DIR / "summit_base.xml"
@@ -215,6 +222,12 @@ class RobotIO:
         np.take(data.qpos, self.qpos_idx, out=self._q)
         np.take(data.qvel, self.qvel_idx, out=self._v)
         return update_state(self.model, self.state, self._q, self._v)
+
+    def read_joints(self, data: mujoco.MjData) -> RobotState:
+        """Refresh only q and qdot of the state (for controllers that compute their own terms)."""
+        np.take(data.qpos, self.qpos_idx, out=self._q)
+        np.take(data.qvel, self.qvel_idx, out=self._v)
+        return read_joints(self.state, self._q, self._v)
 
     def raw_wrist_force(self, data: mujoco.MjData) -> np.ndarray:
         """Force the object exerts on the hand, world frame, hand weight removed [N].

@@ -127,3 +127,26 @@ def update_state(model: RobotModel, state: RobotState, q: np.ndarray, v: np.ndar
 
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def update_kinematics(model: RobotModel, state: RobotState, q: np.ndarray) -> RobotState:
+    """Fill only the kinematic part of ``state`` (pose, Jacobian) at ``q``; v, twist, M stale.
+
+    For controllers that close their loop on a commanded configuration (Kairos's CLIK).
+    """
+    pm, pd, fid = model.pin_model, state.pin_data, model.ee_frame_id
+    state.q[:] = q
+    pin.computeJointJacobians(pm, pd, state.q)  # runs forward kinematics too
+    pin.updateFramePlacement(pm, pd, fid)
+    frame = pd.oMf[fid]
+    state.p_world_ee[:] = frame.translation
+    state.R_world_ee[:] = frame.rotation
+    state.J_ee_world[:] = pin.getFrameJacobian(pm, pd, fid, _LWA)
+    return state
+
+
+def read_joints(state: RobotState, q: np.ndarray, v: np.ndarray) -> RobotState:
+    """Refresh only q and v (no Pinocchio pass) for controllers that need nothing else."""
+    state.q[:] = q
+    state.v[:] = v
+    return state

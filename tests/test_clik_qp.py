@@ -256,10 +256,14 @@ def test_warm_started_sequence_matches_cold_solves(kairos):
         state = state_at(kairos, q)
         p_d = p_d + DT * np.array([speed, 0.1, 0.0])
         ref = CartesianReference.holding(p_d, R_d, [speed, 0.1, 0.0])
-        x_warm = warm.solve_qp(warm.build_qp(state, ref, DT))
+        # The warm controller's loop closes on its own integrated arm target (see the module
+        # docstring), so the cold controller solves that same problem from scratch.
+        problem = warm.build_qp(state, ref, DT)
+        frozen = type(problem)(*(np.copy(f) if isinstance(f, np.ndarray) else f for f in problem))
+        x_warm = warm.solve_qp(problem)
         cold = ClikController(kairos)
         cold.reset(state)
-        x_cold = cold.solve_qp(cold.build_qp(state, ref, DT))
+        x_cold = cold.solve_qp(frozen)
         np.testing.assert_allclose(x_warm, x_cold, atol=1e-6)
     assert warm.solver_failures == 0
 
@@ -351,8 +355,9 @@ def test_damping_grows_near_a_singularity(kairos):
     cfg = ctrl.config
     assert p.manipulability < 1e-9
     assert p.damping == pytest.approx(cfg.damping_min + cfg.damping_max)
-    regular = ctrl.build_qp(state_at(kairos, np.r_[0.0, 0.0, 0.0, kairos.q_home]),
-                            CartesianReference.holding(state.p_world_ee, state.R_world_ee), DT)
+    home = state_at(kairos, np.r_[0.0, 0.0, 0.0, kairos.q_home])
+    ctrl.reset(home)  # the CLIK evaluates J at its commanded configuration, set by reset
+    regular = ctrl.build_qp(home, CartesianReference.holding(state.p_world_ee, state.R_world_ee), DT)
     assert regular.damping == cfg.damping_min
 
 

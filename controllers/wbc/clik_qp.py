@@ -62,6 +62,15 @@ in 0.8.0 setting it between ``init`` and the first ``solve`` segfaults), ``eps_a
 tolerance loose and cost accuracy. By default the answer is then polished on its active set
 (exact and deterministic); ``qp_shortcut`` skips ProxQP on ticks where no bound binds.
 
+Kinematics at the commanded configuration. As in the classic CLIK scheme (Siciliano 1990,
+"A closed-loop inverse kinematic scheme for on-line joint-based robot control", Robotica 8),
+the loop is closed on the configuration being commanded, ``q = [measured base pose,
+integrated arm target]``: ``x``, ``J`` and the bounds are evaluated there, and the UR's own
+position servos track the arm target. Closing it on the *measured* arm joints instead puts
+the servos' lag inside a 100/s loop; in the simulated Kairos holding still that oscillated
+with 2.6 cm of error, against 5 mm (the servo's gravity sag) this way. The base has no
+position servo, so its measured pose is used and K corrects its drift.
+
 Outputs: joint velocities; the base gets velocity commands, the arm (UR position servos) gets
 an internally integrated position target ``q_a <- q_a + qdot_a dt`` (started at ``reset`` from
 the measured arm joints, kept inside the joint limits) plus the velocity as feed-forward.
@@ -77,7 +86,7 @@ from proxsuite import proxqp
 from scipy.linalg.lapack import dpotrf, dpotrs
 
 from cocarry_env.errors import ConfigError, SimulationError
-from controllers.robot_model import N_BASE, RobotModel, RobotState
+from controllers.robot_model import N_BASE, RobotModel, RobotState, make_state, update_kinematics
 from controllers.wbc.reference import (
     CartesianReference,
     ControllerInputError,
@@ -303,6 +312,7 @@ class ClikController:
         self._ub = np.zeros(nv)
         self._qs = np.zeros(nv)
         self._q_cmd = np.zeros(nv)  # [measured base pose, integrated arm target]
+        self._kin = make_state(model)  # kinematics at _q_cmd (the loop closes there)
         self._w1J = np.zeros((6, nv))
         self._w_1_col = self._w_1[:, None].copy()
         self._ns_gain = (2.0 * cfg.null_space_gain) * self._w_3
@@ -362,12 +372,13 @@ class ClikController:
         if dt != self._dt:
             self._set_dt(dt)
         cfg = self.config
-        J = state.J_ee_world
         q = self._q_cmd
         q[:N_BASE] = state.q[:N_BASE]
+        kin = update_kinematics(self.model, self._kin, q)
+        J = kin.J_ee_world
         # -u = -(xdot_d + K_eff (x_d - x))
-        nu = pose_error(reference.p_world_d, reference.R_world_d, state.p_world_ee,
-                        state.R_world_ee, self._e)
+        nu = pose_error(reference.p_world_d, reference.R_world_d, kin.p_world_ee,
+                        kin.R_world_ee, self._e)
         nu *= self._nK_eff
         nu -= reference.twist_d
         # Damping factor from the arm's manipulability.
@@ -466,7 +477,7 @@ class ClikController:
         """
         qdot_0 = np.subtract(self._q_0, self._q_cmd)
         qdot_0 *= self._ns_gain
-        r = state.J_ee_world.dot(qdot_0).dot(self._w1J)  # J^T W_1 J qdot_0
+        r = self._kin.J_ee_world.dot(qdot_0).dot(self._w1J)  # J^T W_1 J qdot_0
         qdot_0 -= dpotrs(self._factor(), r, lower=0)[0]
         return qdot_0
 

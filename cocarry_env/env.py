@@ -1,0 +1,475 @@
+"""``CoCarryEnv``: the co-carrying world as a native PettingZoo ``ParallelEnv``.
+
+One agent per robot (``moca_0``, ``kairos_1``, ...). In ``action_mode="twist"`` (default) an
+action is the desired end-effector linear velocity ``v_d`` [m/s], world frame, bounded by
+``V_D_LIMIT`` per axis (finite values beyond it are clipped and counted in infos). The env
+integrates ``x_d`` and runs each robot's whole-body controller every physics tick (1 kHz):
+MOCA's weighted Cartesian impedance controller, Kairos's weighted CLIK QP, orientation held
+(``xdot_d = [v_d, 0]``, as in the paper). ``action_mode="joint"`` passes actuator commands
+straight through (base velocities, then arm torques for MOCA or arm position targets for
+Kairos), clipped to the actuators' ranges.
+
+Observations follow :mod:`controllers.observation` (the same layout for every robot, and
+nothing of the other robots). The default policy of every agent is ACI
+(:func:`default_policies`); :func:`cocarry_env.rollout.rollout` runs any mix.
+
+Rewards: ``-w_a ||R(t)|| - w_f ||f_human||`` per agent (Eq. 5's deviation and the human's
+effort), the parts under ``reward_alignment`` and ``reward_force`` in infos. Termination: the
+object dropped or the physics diverged (``termination_reason`` in infos); truncation: the
+human's path is over.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from cocarry_env.config import EnvConfig
+from cocarry_env.errors import ActionError, ConfigError, SimulationError
+from cocarry_env.human import Human
+from cocarry_env.mocap import MotionCapture
+from cocarry_env.path import LABELS
+from cocarry_env.robot import RobotIO
+from cocarry_env.scene import build_scene, grasp, initial_state, render_image
+from controllers.admittance import AdmittanceFilter
+from controllers.observation import OBS_SIZE, OBS_SLICES
+from controllers.policies import V_D_LIMIT, ACIPolicy, Policy
+from controllers.wbc.clik_qp import ClikController
+from controllers.wbc.impedance import ImpedanceController
+from controllers.wbc.reference import CartesianReference
+
+# Observation bounds (a documented envelope, not a physical guarantee: values are clipped to
+# it and every clip is counted in infos["obs_clipped"]).
+_OBS_BOUND = {
+    "f_ee_world": 1000.0,  # beyond the F/T sensor's 900 N range
+    "v_h_world": 5.0,
+    "offset_ee_human": 5.0,
+    "v_ee_world": 5.0,
+    "prev_action": V_D_LIMIT,
+}
+_MAX_AGE = 1e3  # [s] cap on the motion-capture age entry
+_DIVERGENCE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
+_SETTLE_DAMPING = (40.0, 8.0)  # extra object damping while settling [N s/m], [N m s/rad]
+
+# Parameters that reset(options=...) may override without recompiling.
+RESET_OPTIONS = ("object_mass", "strap_slack", "mocap", "path", "wrist_noise_std")
+
+
+def make_controller(io: RobotIO):
+    """The robot type's whole-body controller with the paper's parameters."""
+    if io.drive == "torque":
+        return ImpedanceController(io.model)
+    return ClikController(io.model)
+
+
+def default_policies(env: CoCarryEnv) -> dict[str, Policy]:
+    """A fresh ACI policy (paper parameters) for every agent."""
+    return {agent: ACIPolicy(env.dt) for agent in env.possible_agents}
+
+
+class CoCarryEnv(ParallelEnv):
+    """The human-multi-robot co-carrying env.
+
+    Args:
+        config: the env configuration (scene, sensing, rates, rewards).
+        render_mode: ``None`` or ``"rgb_array"`` (headless; set ``MUJOCO_GL=egl``).
+        render_size: (width, height) of rendered frames [px].
+    """
+
+    metadata = {"name": "cocarry_v0", "render_modes": ["rgb_array"], "is_parallelizable": True}
+
+    def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None,
+                 render_size: tuple[int, int] = (640, 480)) -> None:
+        self.config = config if config is not None else EnvConfig()
+        if render_mode not in (None, "rgb_array"):
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.render_size = render_size
+        scene_cfg = self.config.scene
+        self.spec, self.layout = build_scene(scene_cfg)
+        self.model = self.spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.possible_agents = list(scene_cfg.agent_names)
+        self.agents: list[str] = []
+        self.dt = 1.0 / self.config.policy_hz
+        self.physics_dt = scene_cfg.timestep
+        self._n_sub = self.config.substeps
+        self.robots = [RobotIO(self.model, p.prefix, p.robot_type) for p in self.layout.robots]
+        self.controllers = [make_controller(io) for io in self.robots]
+        self.human = Human(self.model, self.layout, scene_cfg.human)
+        self.mocap = MotionCapture(self.config.mocap, physics_dt=self.physics_dt)
+        self._obj_body = self.model.body(self.layout.object_body).id
+        obj_joint = self.model.body_jntadr[self._obj_body]
+        self._obj_dof = slice(self.model.jnt_dofadr[obj_joint], self.model.jnt_dofadr[obj_joint] + 6)
+        self._nominal = {
+            "object_mass": float(self.model.body_mass[self._obj_body]),
+            "object_inertia": self.model.body_inertia[self._obj_body].copy(),
+            "tendon_range": self.model.tendon_range.copy(),
+            "dof_damping": self.model.dof_damping.copy(),
+        }
+        n = len(self.robots)
+        self._obs = np.zeros((n, OBS_SIZE))
+        self._v_d = np.zeros((n, 3))
+        self._x_d = np.zeros((n, 3))
+        self._R_d = np.zeros((n, 3, 3))
+        self._offset0 = np.zeros((n, 3))
+        self._f_ee = np.zeros((n, 3))
+        self._v_h = np.zeros(3)
+        self._p_h = np.zeros(3)
+        self._f_human = np.zeros(3)
+        self._f_regions = np.zeros(len(self.layout.effectors))
+        self._adm = [AdmittanceFilter() for _ in range(n)]
+        self._obs_low, self._obs_high = self._obs_bounds()
+        self._obs_spaces = {
+            a: spaces.Box(self._obs_low, self._obs_high, dtype=np.float64) for a in self.possible_agents
+        }
+        self._act_spaces = {a: self._action_space_for(i) for i, a in enumerate(self.possible_agents)}
+        self._warnings = np.zeros(len(_DIVERGENCE_WARNINGS), dtype=int)
+        self._settled: dict[tuple, bytes | np.ndarray] = {}
+        self._renderer: mujoco.Renderer | None = None
+        self.np_random, _ = seeding.np_random(None)
+        self.time = 0.0
+        self._step_count = 0
+        self._episode_len = self.human.path.duration + self.config.end_hold
+        self._params: dict[str, Any] = {}
+        self._clipped = np.zeros(n, dtype=int)
+        self._obs_clipped = np.zeros(n, dtype=int)
+        self._ctrl_saturated = np.zeros(n, dtype=int)
+
+    # ------------------------------------------------------------------ spaces
+    def _obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        high = np.zeros(OBS_SIZE)
+        for name, bound in _OBS_BOUND.items():
+            high[OBS_SLICES[name]] = bound
+        high[OBS_SLICES["v_h_age"]] = _MAX_AGE
+        low = -high
+        low[OBS_SLICES["v_h_age"]] = 0.0
+        return low, high
+
+    def _action_space_for(self, i: int) -> spaces.Box:
+        if self.config.action_mode == "twist":
+            return spaces.Box(-V_D_LIMIT, V_D_LIMIT, shape=(3,), dtype=np.float64)
+        io = self.robots[i]
+        idx = np.concatenate([io.ctrl_base_idx, io.ctrl_arm_idx])
+        rng = self.model.actuator_ctrlrange[idx]
+        return spaces.Box(rng[:, 0].copy(), rng[:, 1].copy(), dtype=np.float64)
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._obs_spaces[self._check_agent(agent)]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self._act_spaces[self._check_agent(agent)]
+
+    def _check_agent(self, agent: str) -> str:
+        if agent not in self._act_spaces:
+            raise ActionError(f"unknown agent {agent!r}; agents: {', '.join(self.possible_agents)}")
+        return agent
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is not None:
+            self.np_random, _ = seeding.np_random(seed)
+        self._apply_options(options or {})
+        self._restore_settled_state()
+        self.agents = list(self.possible_agents)
+        self.time = 0.0
+        self._step_count = 0
+        self._clipped[:] = 0
+        self._obs_clipped[:] = 0
+        self._ctrl_saturated[:] = 0
+        self._v_d[:] = 0.0
+        for i, (io, ctrl) in enumerate(zip(self.robots, self.controllers, strict=True)):
+            state = io.read_state(self.data)
+            self._x_d[i] = state.p_world_ee
+            self._R_d[i] = state.R_world_ee
+            ctrl.reset(state)
+            self._adm[i].reset()
+        self._read_human()
+        self.mocap.reset(self.np_random, t0=0.0, v0=self._v_h)
+        for i, io in enumerate(self.robots):
+            self._offset0[i] = io.state.p_world_ee - self._p_h
+        self._obj_z0 = float(self.data.xpos[self._obj_body, 2])
+        self._warnings[:] = [self.data.warning[w].number for w in _DIVERGENCE_WARNINGS]
+        self._write_observations()
+        return self._observations(), {a: self._info(i, {}) for i, a in enumerate(self.agents)}
+
+    def _apply_options(self, options: dict[str, Any]) -> None:
+        unknown = set(options) - set(RESET_OPTIONS)
+        if unknown:
+            raise ConfigError(
+                f"reset options {sorted(unknown)} are unknown; valid: {', '.join(RESET_OPTIONS)}"
+            )
+        m, nom = self.model, self._nominal
+        mass = float(options.get("object_mass", nom["object_mass"]))
+        if not (math.isfinite(mass) and mass > 0):
+            raise ConfigError(f"reset option object_mass must be > 0 [kg], got {mass!r}")
+        m.body_mass[self._obj_body] = mass
+        m.body_inertia[self._obj_body] = nom["object_inertia"] * (mass / nom["object_mass"])
+        slack = float(options.get("strap_slack", self.config.scene.box.strap_slack))
+        if not (math.isfinite(slack) and slack >= 0):
+            raise ConfigError(f"reset option strap_slack must be >= 0 [m], got {slack!r}")
+        if m.ntendon:
+            base = nom["tendon_range"][:, 1] - self.config.scene.box.strap_slack
+            m.tendon_range[:, 1] = base + slack
+        if "mocap" in options:
+            self.mocap = MotionCapture(options["mocap"], physics_dt=self.physics_dt)
+        if "path" in options:
+            self.human.path = type(self.human.path)(options["path"])
+            self._episode_len = self.human.path.duration + self.config.end_hold
+        noise = float(options.get("wrist_noise_std", self.config.wrist_sensor.noise_std))
+        if not (math.isfinite(noise) and noise >= 0):
+            raise ConfigError(f"reset option wrist_noise_std must be >= 0 [N], got {noise!r}")
+        self._wrist_noise = noise
+        self._params = {"object_mass": mass, "strap_slack": slack}
+
+    def _restore_settled_state(self) -> None:
+        """Start from the settled, grasped, tared state; settle once per physics setting."""
+        key = tuple(sorted(self._params.items()))
+        cached = self._settled.get(key)
+        if cached is None:
+            self._settle()
+            spec = mujoco.mjtState.mjSTATE_INTEGRATION
+            state = np.zeros(mujoco.mj_stateSize(self.model, spec))
+            mujoco.mj_getState(self.model, self.data, state, spec)
+            tares = np.array([io.f_tare_world for io in self.robots])
+            self._settled[key] = (state, tares, self.human.hold.copy())
+            cached = self._settled[key]
+        state, tares, hold = cached
+        mujoco.mj_setState(self.model, self.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        self.data.time = 0.0
+        for io, tare in zip(self.robots, tares, strict=True):
+            io.f_tare_world[:] = tare
+        self.human.hold[:] = hold
+        mujoco.mj_forward(self.model, self.data)
+
+    def _settle(self) -> None:
+        """Place, grasp, and let the scene come to rest with the controllers holding still."""
+        m, d = self.model, self.data
+        initial_state(m, d, self.layout)
+        grasp(m, d, self.layout)
+        self.human.initialize_episode(d)
+        for i, (io, ctrl) in enumerate(zip(self.robots, self.controllers, strict=True)):
+            state = io.read_state(d)
+            self._x_d[i] = state.p_world_ee
+            self._R_d[i] = state.R_world_ee
+            ctrl.reset(state)
+        self._v_d[:] = 0.0
+        m.dof_damping[self._obj_dof][:3] += _SETTLE_DAMPING[0]
+        m.dof_damping[self._obj_dof][3:] += _SETTLE_DAMPING[1]
+        n_settle = int(round(self.config.settle_time / self.physics_dt))
+        try:
+            for k in range(n_settle):
+                self.human.settle_substep(d, self.physics_dt)
+                self._control_tick()
+                mujoco.mj_step(m, d)
+                # Release the extra damping for the last quarter so the tare sees free hanging.
+                if k == (3 * n_settle) // 4:
+                    m.dof_damping[:] = self._nominal["dof_damping"]
+        finally:
+            m.dof_damping[:] = self._nominal["dof_damping"]
+        if not np.isfinite(d.qpos).all():
+            raise SimulationError("the scene diverged while settling; check masses and strap lengths")
+        mujoco.mj_forward(m, d)
+        for io in self.robots:
+            io.tare(d)
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: dict[str, np.ndarray]):
+        if not self.agents:
+            raise ActionError("step() called on a finished episode; call reset() first")
+        self._read_actions(actions)
+        cfg = self.config
+        d, m = self.data, self.model
+        reason = None
+        for _ in range(self._n_sub):
+            self.human.before_substep(d, self.time)
+            if cfg.action_mode == "twist":
+                self._x_d += self._v_d * self.physics_dt
+                self._control_tick()
+            mujoco.mj_step(m, d)
+            self.time += self.physics_dt
+            self.mocap.observe(self.time, self._true_v_h())
+            reason = self._divergence()
+            if reason is not None:
+                break
+        self._step_count += 1
+        if reason is None:
+            self._write_observations()
+            if self.data.xpos[self._obj_body, 2] < self._obj_z0 - cfg.drop_height:
+                reason = "object_dropped"
+        terminated = reason is not None
+        truncated = (not terminated) and self.time >= self._episode_len - 1e-9
+        obs = self._observations()
+        rewards, infos = {}, {}
+        align = np.linalg.norm(self._obs[:, OBS_SLICES["offset_ee_human"]], axis=1)
+        f_h = float(np.linalg.norm(self._f_human))
+        for i, agent in enumerate(self.agents):
+            r_align = -cfg.reward.alignment_weight * float(align[i])
+            r_force = -cfg.reward.force_weight * f_h
+            rewards[agent] = r_align + r_force if not terminated or reason == "object_dropped" else 0.0
+            infos[agent] = self._info(i, {"reward_alignment": r_align, "reward_force": r_force,
+                                          "termination_reason": reason})
+        terms = {a: terminated for a in self.agents}
+        truncs = {a: truncated for a in self.agents}
+        if terminated or truncated:
+            self.agents = []
+        return obs, rewards, terms, truncs, infos
+
+    def _read_actions(self, actions: dict[str, np.ndarray]) -> None:
+        if not isinstance(actions, dict):
+            raise ActionError(f"actions must be a dict agent -> array, got {type(actions).__name__}")
+        for agent in actions:
+            if agent not in self.agents:
+                raise ActionError(f"unknown agent {agent!r} in actions; agents: {', '.join(self.agents)}")
+        for i, agent in enumerate(self.agents):
+            if agent not in actions:
+                raise ActionError(f"action for agent {agent!r} is missing; every live agent needs one")
+            space = self._act_spaces[agent]
+            a = np.asarray(actions[agent], dtype=float)
+            if a.shape != space.shape:
+                raise ActionError(f"action for {agent!r} has shape {a.shape}, expected {space.shape}")
+            if not np.isfinite(a).all():
+                raise ActionError(f"action for {agent!r} is not finite: {a.tolist()} (shape {space.shape})")
+            clipped = np.clip(a, space.low, space.high)
+            if (clipped != a).any():
+                self._clipped[i] += 1
+            if self.config.action_mode == "twist":
+                self._v_d[i] = clipped
+            else:
+                io = self.robots[i]
+                io.set_base_velocity(self.data, clipped[:3])
+                io.set_arm_command(self.data, clipped[3:])
+                self._v_d[i] = 0.0
+
+    def _control_tick(self) -> None:
+        """Every physics tick: each robot's whole-body controller tracks its x_d."""
+        d, dt = self.data, self.physics_dt
+        for i, (io, ctrl) in enumerate(zip(self.robots, self.controllers, strict=True)):
+            # MOCA's torque controller needs M, J, g at the measured state; Kairos's CLIK closes
+            # its loop on its own commanded configuration and needs only the base pose.
+            state = io.read_state(d) if io.drive == "torque" else io.read_joints(d)
+            ref = CartesianReference.holding(self._x_d[i], self._R_d[i], self._v_d[i])
+            cmd = ctrl.compute(state, ref, dt)
+            io.set_base_velocity(d, cmd.base_velocity)
+            if io.drive == "torque":
+                io.set_arm_command(d, cmd.arm_torque)
+                self._ctrl_saturated[i] += bool(cmd.saturated)
+            else:
+                io.set_arm_command(d, cmd.arm_position_target)
+
+    def _divergence(self) -> str | None:
+        d = self.data
+        for k, w in enumerate(_DIVERGENCE_WARNINGS):
+            if d.warning[w].number != self._warnings[k]:
+                return "physics_diverged"
+        if not np.isfinite(d.qacc).all():
+            return "physics_diverged"
+        return None
+
+    # ------------------------------------------------------------------ sensing
+    def _read_human(self) -> None:
+        d = self.data
+        np.mean(self.human.attachment_positions(d), axis=0, out=self._p_h)
+        np.mean(self.human.attachment_velocities(d), axis=0, out=self._v_h)
+        forces = self.human.interaction_forces(d)
+        np.sum(forces, axis=0, out=self._f_human)
+        self._f_regions[:] = np.linalg.norm(forces, axis=1)
+
+    def _true_v_h(self) -> np.ndarray:
+        np.mean(self.human.attachment_velocities(self.data), axis=0, out=self._v_h)
+        return self._v_h
+
+    def _write_observations(self) -> None:
+        d = self.data
+        self._read_human()
+        v_h_rep = self.mocap.reported_velocity
+        age = self.mocap.age
+        rng = self._sensor_range = self.config.wrist_sensor.force_range
+        for i, io in enumerate(self.robots):
+            state = io.read_state(d)
+            f = io.wrist_force(d, self._f_ee[i])
+            if self._wrist_noise > 0:
+                f += self.np_random.normal(0.0, self._wrist_noise, 3)
+            np.clip(f, -np.asarray(rng), np.asarray(rng), out=f)
+            self._adm[i].update(f, self.dt)
+            o = self._obs[i]
+            o[OBS_SLICES["f_ee_world"]] = f
+            o[OBS_SLICES["v_h_world"]] = v_h_rep
+            o[OBS_SLICES["offset_ee_human"]] = state.p_world_ee - self._p_h - self._offset0[i]
+            o[OBS_SLICES["v_ee_world"]] = state.twist_ee_world[:3]
+            o[OBS_SLICES["prev_action"]] = self._v_d[i]
+            o[OBS_SLICES["v_h_age"]] = min(age, _MAX_AGE)
+            clipped = np.clip(o, self._obs_low, self._obs_high)
+            if (clipped != o).any():
+                self._obs_clipped[i] += 1
+                o[:] = clipped
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        return {a: self._obs[i].copy() for i, a in enumerate(self.possible_agents) if a in self.agents
+                or not self.agents}
+
+    def _info(self, i: int, extra: dict[str, Any]) -> dict[str, Any]:
+        label = self.human.path.label(self.time)
+        info = {
+            "time": self.time,
+            "v_adm": self._adm[i].v_adm.copy() if hasattr(self._adm[i], "v_adm") else None,
+            "f_ee": self._f_ee[i].copy(),
+            "f_human": self._f_human.copy(),
+            "f_human_regions": self._f_regions.copy(),
+            "p_ee": self.robots[i].state.p_world_ee.copy(),
+            "p_h": self._p_h.copy(),
+            "v_h_true": self._v_h.copy(),
+            "label": LABELS[label],
+            "label_index": label,
+            "actions_clipped": int(self._clipped[i]),
+            "obs_clipped": int(self._obs_clipped[i]),
+            "torque_saturated_ticks": int(self._ctrl_saturated[i]),
+        }
+        info.update(extra)
+        return info
+
+    # ------------------------------------------------------------------ extras
+    def state(self) -> np.ndarray:
+        """Global state: all agents' observations then the object's position and quaternion."""
+        obj = np.concatenate([self.data.xpos[self._obj_body], self.data.xquat[self._obj_body]])
+        return np.concatenate([self._obs.ravel(), obj])
+
+    def object_position(self) -> np.ndarray:
+        return self.data.xpos[self._obj_body].copy()
+
+    def object_goal(self) -> np.ndarray:
+        """Where the object should be when the path ends: moved with the human's path."""
+        return self.layout.object_pos + self.human.path.end_offset
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        w, h = self.render_size
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, height=h, width=w)
+        self._renderer.update_scene(self.data, camera="overview")
+        return self._renderer.render().copy()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def with_config(self, **changes: Any) -> CoCarryEnv:
+        """A new env with some EnvConfig fields replaced."""
+        return CoCarryEnv(replace(self.config, **changes), render_mode=self.render_mode,
+                          render_size=self.render_size)
+
+
+__all__ = ["CoCarryEnv", "default_policies", "make_controller", "render_image", "RESET_OPTIONS"]
