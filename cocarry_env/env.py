@@ -22,6 +22,7 @@ human's path is over.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import replace
 from typing import Any
 
@@ -207,8 +208,11 @@ class CoCarryEnv(ParallelEnv):
     def _apply_options(self, options: dict[str, Any]) -> None:
         unknown = set(options) - set(RESET_OPTIONS)
         if unknown:
-            raise ConfigError(
-                f"reset options {sorted(unknown)} are unknown; valid: {', '.join(RESET_OPTIONS)}"
+            # Ignored with a warning, not an error: generic tools (PettingZoo's API test) pass
+            # options of their own.
+            warnings.warn(
+                f"reset options {sorted(unknown)} are unknown and ignored; valid: {', '.join(RESET_OPTIONS)}",
+                stacklevel=3,
             )
         m, nom = self.model, self._nominal
         mass = float(options.get("object_mass", nom["object_mass"]))

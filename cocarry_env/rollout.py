@@ -1,0 +1,110 @@
+"""Run one episode with a policy per agent and return every signal as arrays over time."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from cocarry_env.env import CoCarryEnv
+from cocarry_env.episode_log import EpisodeLog
+from cocarry_env.errors import UnknownNameError
+from controllers.observation import OBS_SLICES
+from controllers.policies import Policy, make_policy
+
+_V_EE = OBS_SLICES["v_ee_world"]
+_V_H = OBS_SLICES["v_h_world"]
+
+
+def policy_name(policy: Policy | str) -> str:
+    """A short name for tables: the factory name, or the policy's ``name`` or class."""
+    if isinstance(policy, str):
+        return policy
+    return str(getattr(policy, "name", type(policy).__name__))
+
+
+def resolve_policies(env: CoCarryEnv, policies: Mapping[str, Policy | str] | None,
+                     default: str = "aci") -> dict[str, Policy]:
+    """One policy object per agent: given ones, names built by ``make_policy``, else ``default``."""
+    policies = dict(policies or {})
+    unknown = set(policies) - set(env.possible_agents)
+    if unknown:
+        raise UnknownNameError(
+            f"policies given for unknown agents {sorted(unknown)}; agents: {', '.join(env.possible_agents)}"
+        )
+    resolved = {}
+    for agent in env.possible_agents:
+        p = policies.get(agent, default)
+        resolved[agent] = make_policy(p, env.dt) if isinstance(p, str) else p
+    return resolved
+
+
+def rollout(env: CoCarryEnv, policies: Mapping[str, Policy | str] | None = None,
+            seed: int | None = None, options: dict | None = None,
+            max_steps: int | None = None) -> EpisodeLog:
+    """Run one episode and log it.
+
+    Args:
+        env: the env (reset here).
+        policies: agent -> policy object or name (``"aci"``, ``"admittance"``); agents left
+            out run ACI, their default.
+        seed: the episode seed (env and policies).
+        options: reset options (domain randomisation).
+        max_steps: stop early after this many steps (the log says ``truncated``).
+
+    Returns:
+        The episode log; sample 0 is the state at reset.
+    """
+    names = {a: policy_name((policies or {}).get(a, "aci")) for a in env.possible_agents}
+    pols = resolve_policies(env, policies)
+    obs, infos = env.reset(seed=seed, options=options)
+    for i, agent in enumerate(env.possible_agents):
+        pols[agent].reset(None if seed is None else seed + i)
+    agents = env.possible_agents
+    rec: dict[str, list] = {k: [] for k in (
+        "t", "p_ee", "v_ee", "v_d", "v_adm", "alpha", "f_ee", "p_h", "v_h", "v_h_true",
+        "f_human", "f_regions", "label", "p_obj")}
+    v_d = {a: np.zeros(3) for a in agents}
+
+    def record(obs, infos) -> None:
+        first = infos[agents[0]]
+        rec["t"].append(first["time"])
+        rec["p_ee"].append([infos[a]["p_ee"] for a in agents])
+        rec["v_ee"].append([obs[a][_V_EE] for a in agents])
+        rec["v_d"].append([v_d[a] for a in agents])
+        rec["v_adm"].append([np.asarray(getattr(pols[a], "v_adm", np.full(3, np.nan)), float)
+                             for a in agents])
+        rec["alpha"].append([float(getattr(pols[a], "alpha", np.nan)) for a in agents])
+        rec["f_ee"].append([infos[a]["f_ee"] for a in agents])
+        rec["p_h"].append(first["p_h"])
+        rec["v_h"].append(obs[agents[0]][_V_H])
+        rec["v_h_true"].append(first["v_h_true"])
+        rec["f_human"].append(first["f_human"])
+        rec["f_regions"].append(first["f_human_regions"])
+        rec["label"].append(first["label_index"])
+        rec["p_obj"].append(env.object_position())
+
+    record(obs, infos)
+    reason, truncated, steps = None, False, 0
+    while env.agents:
+        actions = {a: pols[a].act(obs[a]) for a in env.agents}
+        v_d.update({a: np.array(actions[a], dtype=float) for a in actions})
+        obs, _, terms, truncs, infos = env.step(actions)
+        steps += 1
+        record(obs, infos)
+        reason = infos[agents[0]].get("termination_reason")
+        truncated = any(truncs.values())
+        if max_steps is not None and steps >= max_steps and env.agents:
+            truncated = True
+            break
+    arr = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
+    return EpisodeLog(
+        t=arr["t"], dt=env.dt, agents=tuple(agents), controllers=tuple(names[a] for a in agents),
+        scenario=env.config.scene.scenario, seed=seed,
+        p_ee=arr["p_ee"], v_ee=arr["v_ee"], v_d=arr["v_d"], v_adm=arr["v_adm"], alpha=arr["alpha"],
+        f_ee=arr["f_ee"], p_h=arr["p_h"], v_h=arr["v_h"], v_h_true=arr["v_h_true"],
+        f_human=arr["f_human"], f_human_regions=arr["f_regions"],
+        region_names=tuple(env.human.region_names), label=arr["label"].astype(int),
+        p_obj=arr["p_obj"], p_obj_goal=env.object_goal(), dropped=reason == "object_dropped",
+        termination_reason=reason, truncated=bool(truncated),
+    )

@@ -1,0 +1,95 @@
+"""A single-agent Gymnasium view of the co-carrying env: one robot learns, the rest run ACI.
+
+``gymnasium.make("cocarry/Straps-single-v0", learner="moca_0")``. The learner's action is
+normalised to [-1, 1]^3 and scaled by ``V_D_LIMIT`` to ``v_d`` [m/s]; with
+``residual=True`` it is added to ACI's own ``v_d`` (residual RL). Observations are the
+learner's flat observation (float32, see :mod:`controllers.observation`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from cocarry_env.errors import UnknownNameError
+from cocarry_env.registry import make
+from cocarry_env.rollout import resolve_policies
+from controllers.policies import V_D_LIMIT, ACIPolicy, Policy
+
+
+class SingleAgentEnv(gymnasium.Env):
+    """One learning robot inside the team; the other robots run their default policy.
+
+    Args:
+        scenario: ``"straps"`` or ``"closet"``.
+        learner: the learning agent's name (``"moca_0"``).
+        team: robot types.
+        residual: add the learned action to ACI's ``v_d``.
+        others: agent -> policy (object or name) for the other robots; default ACI.
+        **overrides: passed to :func:`cocarry_env.make`.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, scenario: str = "straps", learner: str = "moca_0",
+                 team: str | tuple[str, ...] = ("moca", "kairos"), residual: bool = False,
+                 others: dict[str, Policy | str] | None = None, render_mode: str | None = None,
+                 **overrides: Any) -> None:
+        self.env = make(scenario, team=team, render_mode=render_mode, **overrides)
+        if learner not in self.env.possible_agents:
+            raise UnknownNameError(
+                f"learner {learner!r} is not in the team; agents: {', '.join(self.env.possible_agents)}"
+            )
+        self.learner = learner
+        self.residual = residual
+        self.render_mode = render_mode
+        self._others = {a: p for a, p in resolve_policies(self.env, others).items() if a != learner}
+        self._base = ACIPolicy(self.env.dt) if residual else None
+        space = self.env.observation_space(learner)
+        self.observation_space = spaces.Box(space.low.astype(np.float32), space.high.astype(np.float32),
+                                            dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        self._obs: dict[str, np.ndarray] = {}
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        obs, infos = self.env.reset(seed=seed, options=options)
+        for i, policy in enumerate(self._others.values()):
+            policy.reset(None if seed is None else seed + 1 + i)
+        if self._base is not None:
+            self._base.reset(seed)
+        self._obs = obs
+        return obs[self.learner].astype(np.float32), dict(infos[self.learner])
+
+    def _learner_v_d(self, action: np.ndarray) -> np.ndarray:
+        a = np.asarray(action, dtype=float)
+        if a.shape != (3,):
+            from cocarry_env.errors import ActionError
+
+            raise ActionError(f"action for {self.learner!r} has shape {a.shape}, expected (3,)")
+        v_d = np.clip(a, -1.0, 1.0) * V_D_LIMIT
+        if self._base is not None:
+            v_d = v_d + self._base.act(self._obs[self.learner])
+        return v_d
+
+    def step(self, action: np.ndarray):
+        actions = {self.learner: self._learner_v_d(action)}
+        for agent, policy in self._others.items():
+            actions[agent] = policy.act(self._obs[agent])
+        obs, rewards, terms, truncs, infos = self.env.step(actions)
+        self._obs = obs
+        info = dict(infos[self.learner])
+        for agent, policy in self._others.items():
+            if hasattr(policy, "alpha"):
+                info[f"alpha/{agent}"] = float(policy.alpha)
+        return (obs[self.learner].astype(np.float32), float(rewards[self.learner]),
+                bool(terms[self.learner]), bool(truncs[self.learner]), info)
+
+    def render(self):
+        return self.env.render()
+
+    def close(self) -> None:
+        self.env.close()

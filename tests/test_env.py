@@ -1,0 +1,179 @@
+"""The ParallelEnv contract, the single-agent wrapper, bad input, and whole episodes."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+import cocarry_env
+from cocarry_env.config import HumanConfig
+from cocarry_env.errors import ActionError, ConfigError, UnknownNameError
+from cocarry_env.path import PathConfig
+from cocarry_env.registry import ENV_IDS, make
+from cocarry_env.rollout import rollout
+from controllers.observation import OBS_SIZE, OBS_SLICES, obs_to_dict
+
+# A short path keeps the contract tests fast: 10 cm back, 5 cm sideways, a 2 cm dip.
+SHORT = HumanConfig(path=PathConfig(backwards=0.1, sideways=0.05, down=0.02, up=0.02, start_delay=0.1,
+                                    pause=0.1, end_hold=0.1))
+FAST = {"human": SHORT, "settle_time": 0.5, "policy_hz": 50.0}
+TEAMS = ["moca", "moca,kairos", "kairos,moca,kairos"]
+
+
+@pytest.mark.parametrize("env_id", sorted(ENV_IDS))
+@pytest.mark.parametrize("team", TEAMS)
+def test_parallel_api(env_id, team):
+    env = make(env_id, team=team, **FAST)
+    parallel_api_test(env, num_cycles=30)
+    assert env.possible_agents == [f"{t}_{i}" for i, t in enumerate(team.split(","))]
+
+
+@pytest.mark.parametrize("env_id", sorted(ENV_IDS))
+def test_parallel_seed(env_id):
+    parallel_seed_test(lambda: make(env_id, team="moca,kairos", **FAST), num_cycles=20)
+
+
+@pytest.mark.parametrize("scenario", ["straps", "closet"])
+def test_observations_stay_in_their_spaces_and_arrays_are_fresh(scenario):
+    env = make(scenario, team="moca,kairos", **FAST)
+    obs, _ = env.reset(seed=1)
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        for agent, o in obs.items():
+            space = env.observation_space(agent)
+            assert o.shape == (OBS_SIZE,) and space.contains(o), agent
+        a, b = env.possible_agents
+        assert not np.shares_memory(obs[a], obs[b])
+        actions = {ag: rng.uniform(-0.3, 0.3, 3) for ag in env.agents}
+        obs, _, terms, truncs, infos = env.step(actions)
+        if not env.agents:
+            break
+    assert set(obs_to_dict(obs[a])) == {name for name in OBS_SLICES}
+
+
+def test_no_communication_other_robot_state_does_not_enter_the_observation():
+    env = make("straps", team="moca,kairos", **FAST)
+    env.reset(seed=0)
+    # Free robot 1 from the box (its strap slack) so that only the observation code could
+    # carry its state into robot 0's observation.
+    seg = env.model.tendon("strap_1_robot").id
+    env.model.tendon_range[seg, 1] += 1.0
+    import mujoco
+
+    mujoco.mj_forward(env.model, env.data)
+    env._write_observations()
+    before = env._obs[0].copy()
+    io = env.robots[1]
+    env.data.qpos[io.qpos_idx[3:]] += 0.2  # move robot 1's arm
+    env.data.qvel[io.qvel_idx] += 0.5
+    mujoco.mj_forward(env.model, env.data)
+    env._write_observations()
+    # Equal up to the constraint solver's round-off (it solves all contacts together).
+    np.testing.assert_allclose(env._obs[0], before, rtol=0, atol=1e-9)
+    assert not np.array_equal(env._obs[1], before)
+
+
+def test_bad_actions_are_rejected_with_the_agent_and_shape():
+    env = make("closet", team="moca,kairos", **FAST)
+    env.reset(seed=0)
+    good = {a: np.zeros(3) for a in env.agents}
+    with pytest.raises(ActionError, match=r"moca_0.*not finite.*\(3,\)"):
+        env.step({**good, "moca_0": np.array([np.nan, 0, 0])})
+    with pytest.raises(ActionError, match=r"kairos_1.*shape \(2,\), expected \(3,\)"):
+        env.step({**good, "kairos_1": np.zeros(2)})
+    with pytest.raises(ActionError, match="unknown agent 'pr2_9'"):
+        env.step({**good, "pr2_9": np.zeros(3)})
+    with pytest.raises(ActionError, match="kairos_1.*missing"):
+        env.step({"moca_0": np.zeros(3)})
+    _, _, _, _, infos = env.step({**good, "moca_0": np.array([5.0, 0, 0])})  # finite: clipped
+    assert infos["moca_0"]["actions_clipped"] == 1 and infos["kairos_1"]["actions_clipped"] == 0
+
+
+def test_unknown_names_list_the_valid_ones():
+    with pytest.raises(UnknownNameError, match="valid: straps, closet"):
+        make("sofa")
+    with pytest.raises(UnknownNameError, match="valid: moca, kairos"):
+        make("straps", team="moca,pr2")
+    with pytest.raises(ConfigError, match="unknown overrides"):
+        make("straps", gravity=3)
+    with pytest.raises(ConfigError, match="policy_hz"):
+        make("straps", policy_hz=300.0)
+    env = make("straps", team="moca", **FAST)
+    with pytest.warns(UserWarning, match="reset options .*box_colour.* ignored"):
+        env.reset(options={"box_colour": "red"})
+    with pytest.raises(ConfigError, match="object_mass"):
+        env.reset(options={"object_mass": -2.0})
+
+
+def test_reset_options_change_the_physics():
+    env = make("straps", team="moca,kairos", **FAST)
+    env.reset(seed=0)
+    f_nominal = sum(-io.raw_wrist_force(env.data)[2] for io in env.robots)
+    env.reset(seed=0, options={"object_mass": 18.0})
+    f_heavy = sum(-io.raw_wrist_force(env.data)[2] for io in env.robots)
+    assert f_heavy > f_nominal + 20.0  # half of the extra 6 kg, at least, lands on the robots
+    env.reset(seed=0)  # and back: the nominal settled state is reused
+    f_again = sum(-io.raw_wrist_force(env.data)[2] for io in env.robots)
+    assert f_again == pytest.approx(f_nominal, abs=1e-9)
+
+
+def test_joint_action_mode_passes_commands_through():
+    env = make("closet", team="moca,kairos", action_mode="joint", **FAST)
+    obs, _ = env.reset(seed=0)
+    space = env.action_space("kairos_1")
+    assert space.shape == (9,)
+    io = env.robots[1]
+    hold = np.concatenate([np.zeros(3), env.data.qpos[io.qpos_idx[3:]]])
+    moca = env.robots[0]
+    gravity = env.data.qfrc_bias[moca.qvel_idx[3:]]
+    _, _, terms, _, _ = env.step({"moca_0": np.concatenate([np.zeros(3), gravity]), "kairos_1": hold})
+    assert not any(terms.values())
+    np.testing.assert_allclose(env.data.ctrl[io.ctrl_arm_idx], hold[3:])
+
+
+def test_registries():
+    import pettingzoo
+
+    env = pettingzoo.make("parallel", "cocarry/Closet-v0", team="moca", **FAST)
+    assert env.possible_agents == ["moca_0"]
+    single = gymnasium.make("cocarry/Straps-single-v0", learner="kairos_1", **FAST)
+    obs, _ = single.reset(seed=0)
+    assert obs.shape == (OBS_SIZE,) and obs.dtype == np.float32
+    with pytest.raises(UnknownNameError, match="learner 'moca_3'"):
+        gymnasium.make("cocarry/Straps-single-v0", learner="moca_3", **FAST)
+    assert cocarry_env.make is make
+
+
+def test_single_agent_wrapper_passes_env_checkers():
+    from gymnasium.utils.env_checker import check_env
+
+    env = gymnasium.make("cocarry/Closet-single-v0", learner="moca_0", **FAST).unwrapped
+    check_env(env, skip_render_check=True)
+    pytest.importorskip("stable_baselines3", reason="the 'rl' extra is not installed")
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    sb3_check_env(env, warn=True)
+
+
+def test_render_rgb_array():
+    env = make("straps", team="moca,kairos", render_mode="rgb_array", **FAST)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert frame.std() > 10  # not a blank image
+    env.close()
+    env.close()
+
+
+@pytest.mark.parametrize("scenario", ["straps", "closet"])
+def test_full_episode_with_aci_carries_the_object_along_the_path(scenario):
+    env = make(scenario, team="moca,kairos")
+    log = rollout(env, seed=0)
+    assert log.truncated and not log.dropped and log.termination_reason is None
+    assert log.t[-1] == pytest.approx(env.human.path.duration, abs=env.dt)
+    # The object moved with the human: backwards 1.2 m, sideways 0.8 m, back to its height.
+    moved = log.p_obj[-1] - log.p_obj[0]
+    np.testing.assert_allclose(moved, env.human.path.end_offset, atol=0.12)
+    assert np.isfinite(log.alpha).all()
