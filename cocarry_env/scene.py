@@ -294,13 +294,14 @@ def _add_straps(spec: mujoco.MjSpec, cfg: SceneConfig, placements: list[RobotPla
         p_sh = shoulders[shoulder]
         hand = placements[robot]
         top_r, bottom_r = site_pos[f"robot_top_{strap}"], site_pos[f"robot_bottom_{strap}"]
+        o = OBJECT_PREFIX
         segments = {
-            f"strap_{strap}_human": ([HUMAN_PREFIX + shoulder, OBJECT_PREFIX + f"human_top_{strap}",
-                                      OBJECT_PREFIX + f"human_bottom_{strap}"],
-                                     np.linalg.norm(p_sh - top_h) + np.linalg.norm(top_h - bottom_h)),
-            f"strap_{strap}_robot": ([OBJECT_PREFIX + f"robot_bottom_{strap}", OBJECT_PREFIX + f"robot_top_{strap}",
-                                      hand.prefix + ARM_PREFIX + "grasp"],
-                                     np.linalg.norm(bottom_r - top_r) + np.linalg.norm(top_r - hand.p_world_hand)),
+            f"strap_{strap}_human": (
+                [HUMAN_PREFIX + shoulder, o + f"human_top_{strap}", o + f"human_bottom_{strap}"],
+                np.linalg.norm(p_sh - top_h) + np.linalg.norm(top_h - bottom_h)),
+            f"strap_{strap}_robot": (
+                [o + f"robot_bottom_{strap}", o + f"robot_top_{strap}", hand.prefix + ARM_PREFIX + "grasp"],
+                np.linalg.norm(bottom_r - top_r) + np.linalg.norm(top_r - hand.p_world_hand)),
         }
         for name, (sites, length) in segments.items():
             tendon = spec.add_tendon(name=name, limited=mujoco.mjtLimited.mjLIMITED_TRUE,

@@ -7,12 +7,12 @@ import dataclasses
 import mujoco
 import numpy as np
 import pytest
+from holding import start, warning_count
 
 from cocarry_env.config import BoxConfig, ClosetConfig, HumanConfig, SceneConfig
 from cocarry_env.errors import CocarryError, ConfigError, UnknownNameError
 from cocarry_env.human import Human
 from cocarry_env.scene import build_scene
-from holding import start, warning_count
 
 TEAMS = [("moca",), ("kairos", "moca"), ("moca", "kairos", "moca"), ("kairos", "moca", "kairos", "moca")]
 
