@@ -177,3 +177,15 @@ def test_full_episode_with_aci_carries_the_object_along_the_path(scenario):
     moved = log.p_obj[-1] - log.p_obj[0]
     np.testing.assert_allclose(moved, env.human.path.end_offset, atol=0.12)
     assert np.isfinite(log.alpha).all()
+
+
+def test_record_video_writes_an_mp4(tmp_path):
+    import imageio.v3 as iio
+
+    from cocarry_env.video import record_video
+
+    env = make("closet", team="moca", render_mode="rgb_array", **FAST)
+    env.render_size = (320, 240)
+    out = record_video(env, tmp_path / "ep.mp4", seed=0, fps=10.0, max_seconds=0.5)
+    frames = iio.imread(out)
+    assert frames.shape[0] >= 5 and frames.shape[-1] == 3
