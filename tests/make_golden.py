@@ -1,0 +1,38 @@
+"""Regenerate the golden episode logs that pin down the numbers (see test_golden.py).
+
+Run only when a change is *meant* to alter results, and say so in the commit:
+    python tests/make_golden.py
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from cocarry_env.config import HumanConfig
+from cocarry_env.mocap import MocapConfig
+from cocarry_env.path import PathConfig
+from cocarry_env.registry import make
+from cocarry_env.rollout import rollout
+
+DATA = Path(__file__).parent / "data"
+# A short path with every sub-movement, default (noisy, delayed) motion capture.
+GOLDEN_OVERRIDES = {
+    "human": HumanConfig(path=PathConfig(backwards=0.15, sideways=0.1, down=0.03, up=0.03,
+                                         start_delay=0.2, pause=0.2, end_hold=0.2)),
+    "mocap": MocapConfig(noise_std=0.005),
+    "settle_time": 0.5,
+}
+CASES = {f"{scenario}_{policy}": (scenario, policy)
+         for scenario in ("straps", "closet") for policy in ("aci", "admittance")}
+
+
+def golden_log(scenario: str, policy: str):
+    env = make(scenario, team="moca,kairos", **GOLDEN_OVERRIDES)
+    return rollout(env, {a: policy for a in env.possible_agents}, seed=7)
+
+
+if __name__ == "__main__":
+    DATA.mkdir(exist_ok=True)
+    for name, (scenario, policy) in CASES.items():
+        path = golden_log(scenario, policy).save(DATA / f"golden_{name}.npz")
+        print("wrote", path)
