@@ -44,7 +44,7 @@ from controllers.observation import OBS_SIZE, OBS_SLICES
 from controllers.policies import V_D_LIMIT, ACIPolicy, Policy
 from controllers.wbc.clik_qp import ClikController
 from controllers.wbc.impedance import ImpedanceController
-from controllers.wbc.reference import CartesianReference
+from controllers.wbc.reference import ReferenceView
 
 # Observation bounds (a documented envelope, not a physical guarantee: values are clipped to
 # it and every clip is counted in infos["obs_clipped"]).
@@ -61,6 +61,7 @@ _DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADQACC,
 )
+_DIVERGENCE_INDEX = np.array([int(w) for w in _DIVERGENCE_WARNINGS])
 _SETTLE_DAMPING = (40.0, 8.0)  # extra object damping while settling [N s/m], [N m s/rad]
 
 # Parameters that reset(options=...) may override without recompiling.
@@ -124,6 +125,9 @@ class CoCarryEnv(ParallelEnv):
         self._v_d = np.zeros((n, 3))
         self._x_d = np.zeros((n, 3))
         self._R_d = np.zeros((n, 3, 3))
+        self._twist_d = np.zeros((n, 6))
+        # Each controller reads its reference straight from these rows, updated in place.
+        self._refs = [ReferenceView(self._x_d[i], self._R_d[i], self._twist_d[i]) for i in range(n)]
         self._offset0 = np.zeros((n, 3))
         self._f_ee = np.zeros((n, 3))
         self._v_h = np.zeros(3)
@@ -201,7 +205,7 @@ class CoCarryEnv(ParallelEnv):
         for i, io in enumerate(self.robots):
             self._offset0[i] = io.state.p_world_ee - self._p_h
         self._obj_z0 = float(self.data.xpos[self._obj_body, 2])
-        self._warnings[:] = [self.data.warning[w].number for w in _DIVERGENCE_WARNINGS]
+        self._warnings[:] = self.data.warning.number[_DIVERGENCE_INDEX]
         self._write_observations()
         return self._observations(), {a: self._info(i, {}) for i, a in enumerate(self.agents)}
 
@@ -304,9 +308,9 @@ class CoCarryEnv(ParallelEnv):
             mujoco.mj_step(m, d)
             self.time += self.physics_dt
             self.mocap.observe(self.time, self._true_v_h())
-            reason = self._divergence()
-            if reason is not None:
-                break
+        # MuJoCo's warning counters are cumulative, so one check per policy step catches any
+        # divergence within it (MuJoCo has then reset the state: the episode ends here).
+        reason = self._divergence()
         self._step_count += 1
         if reason is None:
             self._write_observations()
@@ -359,12 +363,12 @@ class CoCarryEnv(ParallelEnv):
     def _control_tick(self) -> None:
         """Every physics tick: each robot's whole-body controller tracks its x_d."""
         d, dt = self.data, self.physics_dt
+        self._twist_d[:, :3] = self._v_d
         for i, (io, ctrl) in enumerate(zip(self.robots, self.controllers, strict=True)):
             # MOCA's torque controller needs M, J, g at the measured state; Kairos's CLIK closes
             # its loop on its own commanded configuration and needs only the base pose.
             state = io.read_state(d) if io.drive == "torque" else io.read_joints(d)
-            ref = CartesianReference.holding(self._x_d[i], self._R_d[i], self._v_d[i])
-            cmd = ctrl.compute(state, ref, dt)
+            cmd = ctrl.compute(state, self._refs[i], dt)
             io.set_base_velocity(d, cmd.base_velocity)
             if io.drive == "torque":
                 io.set_arm_command(d, cmd.arm_torque)
@@ -374,9 +378,8 @@ class CoCarryEnv(ParallelEnv):
 
     def _divergence(self) -> str | None:
         d = self.data
-        for k, w in enumerate(_DIVERGENCE_WARNINGS):
-            if d.warning[w].number != self._warnings[k]:
-                return "physics_diverged"
+        if (d.warning.number[_DIVERGENCE_INDEX] != self._warnings).any():
+            return "physics_diverged"
         if not np.isfinite(d.qacc).all():
             return "physics_diverged"
         return None
@@ -385,14 +388,13 @@ class CoCarryEnv(ParallelEnv):
     def _read_human(self) -> None:
         d = self.data
         np.mean(self.human.attachment_positions(d), axis=0, out=self._p_h)
-        np.mean(self.human.attachment_velocities(d), axis=0, out=self._v_h)
+        self.human.mean_attachment_velocity(d, self._v_h)
         forces = self.human.interaction_forces(d)
         np.sum(forces, axis=0, out=self._f_human)
         self._f_regions[:] = np.linalg.norm(forces, axis=1)
 
     def _true_v_h(self) -> np.ndarray:
-        np.mean(self.human.attachment_velocities(self.data), axis=0, out=self._v_h)
-        return self._v_h
+        return self.human.mean_attachment_velocity(self.data, self._v_h)
 
     def _write_observations(self) -> None:
         d = self.data

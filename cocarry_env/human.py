@@ -53,6 +53,12 @@ class Human:
         self._eff_act = np.array([[model.actuator(HUMAN_PREFIX + f"{e}_{a}").id for a in _AXES]
                                   for e in self.effectors])
         self._eff_site = np.array([model.site(HUMAN_PREFIX + e).id for e in self.effectors])
+        # v_h: torso velocity plus the mean of the attachment points' own motion, as one
+        # gather and one weighted sum (this runs every physics tick).
+        self._vh_idx = np.concatenate([self._torso_qvel[None, :], self._eff_qvel])
+        n_eff = len(self.effectors)
+        self._vh_weights = np.array([1.0] + [1.0 / n_eff] * n_eff)
+        self._vh_buf = np.zeros((1 + n_eff, 3))
         self._kp = model.actuator_gainprm[self._eff_act, 0]  # (E, 3) attachment stiffness [N/m]
         kp_torso = model.actuator_gainprm[self._torso_act, 0]
         kv_torso = -model.actuator_biasprm[self._torso_act, 2]
@@ -100,6 +106,11 @@ class Human:
         """World velocities of the hands (or shoulders), (E, 3) [m/s]: torso plus arm motion."""
         np.add(data.qvel[self._torso_qvel][None, :], data.qvel[self._eff_qvel], out=self._vel)
         return self._vel
+
+    def mean_attachment_velocity(self, data: mujoco.MjData, out: np.ndarray) -> np.ndarray:
+        """Mean world velocity of the attachment points, (3,) [m/s], written into ``out``."""
+        np.take(data.qvel, self._vh_idx, out=self._vh_buf)
+        return np.matmul(self._vh_weights, self._vh_buf, out=out)
 
     def interaction_forces(self, data: mujoco.MjData) -> np.ndarray:
         """Force each attachment point applies to the object beyond holding its load, (E, 3) [N]."""

@@ -86,6 +86,9 @@ class RobotState:
 def make_state(model: RobotModel) -> RobotState:
     """Allocate a state (zeros) whose arrays :func:`update_state` fills in place."""
     nv = model.nv
+    data = model.pin_model.createData()
+    # M, nle and g are views of Pinocchio's own buffers (fixed-size, never reallocated), so
+    # the per-tick update copies nothing for them.
     return RobotState(
         q=np.zeros(nv),
         v=np.zeros(nv),
@@ -93,10 +96,10 @@ def make_state(model: RobotModel) -> RobotState:
         R_world_ee=np.eye(3),
         twist_ee_world=np.zeros(6),
         J_ee_world=np.zeros((6, nv)),
-        M=np.zeros((nv, nv)),
-        nle=np.zeros(nv),
-        g=np.zeros(nv),
-        pin_data=model.pin_model.createData(),
+        M=data.M,
+        nle=data.nle,
+        g=data.g,
+        pin_data=data,
     )
 
 
@@ -118,11 +121,8 @@ def update_state(model: RobotModel, state: RobotState, q: np.ndarray, v: np.ndar
     J = state.J_ee_world
     J[:] = pin.getFrameJacobian(pm, pd, fid, _LWA)
     np.matmul(J, state.v, out=state.twist_ee_world)
-    # Pinocchio 4's computeAllTerms fills the whole symmetric M (checked against MuJoCo's
-    # full mass matrix in tests/test_robot.py).
-    state.M[:] = pd.M
-    state.nle[:] = pd.nle
-    state.g[:] = pd.g
+    # M, nle, g are views of pd, filled by computeAllTerms; Pinocchio 4 fills the whole
+    # symmetric M (checked against MuJoCo's full mass matrix in tests/test_robot.py).
     return state
 
 

@@ -25,13 +25,14 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from cocarry_env.errors import CocarryError
+from cocarry_env.errors import CocarryError, ConfigError
 from controllers.admittance import ControllerInputError
 
 __all__ = [
     "CartesianReference",
     "ControllerInputError",
     "ControllerNotResetError",
+    "ReferenceView",
     "pose_error",
 ]
 
@@ -87,6 +88,25 @@ class CartesianReference:
         if v_d is not None:
             twist[:3] = v_d
         return cls(p_world_d=p_world_d, R_world_d=R_world_d, twist_d=twist)
+
+
+class ReferenceView:
+    """A reference over arrays the caller owns and updates in place (no copy, no check).
+
+    For a control loop that rewrites its reference every tick: build one per robot at reset
+    over the loop's own buffers, then only write into those buffers. The controllers read the
+    same three attributes as on :class:`CartesianReference`. The caller guarantees the shapes
+    and finiteness (the env checks every action before integrating it).
+    """
+
+    __slots__ = ("p_world_d", "R_world_d", "twist_d")
+
+    def __init__(self, p_world_d: np.ndarray, R_world_d: np.ndarray, twist_d: np.ndarray) -> None:
+        if p_world_d.shape != (3,) or R_world_d.shape != (3, 3) or twist_d.shape != (6,):
+            raise ConfigError("ReferenceView needs buffers of shapes (3,), (3, 3) and (6,)")
+        self.p_world_d = p_world_d
+        self.R_world_d = R_world_d
+        self.twist_d = twist_d
 
 
 def pose_error(
