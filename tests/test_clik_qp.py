@@ -232,7 +232,7 @@ def test_posture_task_moves_the_base_not_the_grasp(kairos):
 # ---------------------------------------------------------------------------- warm start
 def test_warm_start_repeat_same_answer(kairos):
     rng = np.random.default_rng(5)
-    ctrl = ClikController(kairos)
+    ctrl = ClikController(kairos, ClikConfig(qp_shortcut=False))  # ProxQP on every call
     state, ref = _case(kairos, rng)
     ctrl.reset(state)
     p = ctrl.build_qp(state, ref, DT)
@@ -246,7 +246,7 @@ def test_warm_started_sequence_matches_cold_solves(kairos):
     """100 ticks along a smooth motion: warm answers equal fresh (cold) controllers' answers."""
     rng = np.random.default_rng(6)
     q = random_configuration(kairos, rng)
-    warm = ClikController(kairos)
+    warm = ClikController(kairos, ClikConfig(qp_shortcut=False))
     warm.reset(state_at(kairos, q))
     state0 = state_at(kairos, q)
     p_d, R_d = state0.p_world_ee.copy(), state0.R_world_ee.copy()
@@ -261,7 +261,7 @@ def test_warm_started_sequence_matches_cold_solves(kairos):
         problem = warm.build_qp(state, ref, DT)
         frozen = type(problem)(*(np.copy(f) if isinstance(f, np.ndarray) else f for f in problem))
         x_warm = warm.solve_qp(problem)
-        cold = ClikController(kairos)
+        cold = ClikController(kairos, ClikConfig(qp_shortcut=False))
         cold.reset(state)
         x_cold = cold.solve_qp(frozen)
         np.testing.assert_allclose(x_warm, x_cold, atol=1e-6)
@@ -271,7 +271,7 @@ def test_warm_started_sequence_matches_cold_solves(kairos):
 def test_qp_shortcut_gives_the_same_commands(kairos):
     rng = np.random.default_rng(7)
     q = random_configuration(kairos, rng)
-    a = ClikController(kairos)
+    a = ClikController(kairos, ClikConfig(qp_shortcut=False))
     b = ClikController(kairos, ClikConfig(qp_shortcut=True))
     s0 = state_at(kairos, q)
     a.reset(s0)

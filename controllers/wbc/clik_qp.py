@@ -155,7 +155,11 @@ class ClikConfig:
             ``P^-1 (-g)`` (one Cholesky of P, which the null-space step needs anyway) and calls
             ProxQP only when that point violates a bound; a feasible unconstrained minimiser of
             a strictly convex QP is its solution, so the answers agree to ProxQP's tolerance.
-            Off by default (ProxQP every tick, warm-started).
+            On by default: besides halving the cost, it makes episodes reproducible. ProxQP's
+            answers differ by ~1e-13 between runs (they depend on the process's allocation
+            history), and the closed loop amplified that to 1e-7 within a 7 s episode; the
+            closed form is deterministic and exact. ProxQP (warm-started from its last
+            solution) still solves every tick where a bound binds.
         polish: if True, ProxQP's answer is refined by one exact solve on the active set it
             found (the free joints solve ``H_FF x_F = -(g_F + H_FA x_A)``), kept only if it
             passes the KKT checks. This makes the answer exact to round-off and deterministic:
@@ -175,7 +179,7 @@ class ClikConfig:
     manipulability_threshold: float = 0.02
     eps_abs: float = 1e-9
     max_iter: int = 1000
-    qp_shortcut: bool = False
+    qp_shortcut: bool = True
     polish: bool = True
 
     def __post_init__(self) -> None:
