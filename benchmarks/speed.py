@@ -1,0 +1,271 @@
+"""``cocarry-bench speed``: how fast the full stack runs, as ratios measured in one run.
+
+Prints a table and writes JSON with: raw ``mj_step`` on the same compiled scene; the full env
+(both scenarios, MOCA + Kairos, ACI on every robot) at ``policy_hz`` 100 and 1000 as
+real-time factor and policy steps per second; the cost per physics tick split into physics,
+each whole-body controller, ACI, motion capture, observation and the rest; the ratio of a
+full tick to a raw ``mj_step``; ``reset()`` time (first, which settles the scene, and
+repeated, which restores the settled state); steps per second with 1 and 2 worker processes;
+peak memory per env. Each figure is the median over ``--repeats`` runs, with min and max.
+
+Targets (issue 7): full two-robot stack at 1 kHz >= 20x real time on one core, i.e. a tick
+<= 4x a raw ``mj_step``; ``reset()`` <= 20 ms; 2 workers >= 1.8x the steps/s of 1; <= 150 MB
+per env. The JSON says, for each, the measured figure and whether it was met.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import resource
+import statistics
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from pathlib import Path
+
+SCENARIOS = ("straps", "closet")
+TEAM = "moca,kairos"
+
+
+def _stats(values: list[float]) -> dict[str, float]:
+    return {"median": statistics.median(values), "min": min(values), "max": max(values), "n": len(values)}
+
+
+def _timed(store: dict[str, float], key: str, fn: Callable) -> Callable:
+    """Wrap ``fn`` so its wall time accumulates into ``store[key]``."""
+    clock = time.perf_counter
+
+    def wrapper(*args, **kwargs):
+        t0 = clock()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            store[key] += clock() - t0
+
+    return wrapper
+
+
+def raw_step_us(scenario: str, n: int = 5000) -> float:
+    """Microseconds per bare ``mj_step`` of the settled scene (no control, same model)."""
+    import mujoco
+
+    from cocarry_env.registry import make
+
+    env = make(scenario, team=TEAM)
+    env.reset(seed=0)
+    m, d = env.model, env.data
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(m, d)
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def run_env(scenario: str, policy_hz: float, seconds: float) -> dict[str, float]:
+    """Real-time factor and policy steps/s of the env with ACI on every robot."""
+    from cocarry_env.registry import make
+    from cocarry_env.rollout import resolve_policies
+
+    env = make(scenario, team=TEAM, policy_hz=policy_hz)
+    obs, _ = env.reset(seed=0)
+    policies = resolve_policies(env, None)
+    steps = int(round(seconds * policy_hz))
+    t0 = time.perf_counter()
+    done = 0
+    while done < steps:
+        if not env.agents:
+            obs, _ = env.reset(seed=done)
+        obs, *_ = env.step({a: policies[a].act(obs[a]) for a in env.agents})
+        done += 1
+    wall = time.perf_counter() - t0
+    return {"rtf": done / policy_hz / wall, "steps_per_s": done / wall}
+
+
+def tick_breakdown(scenario: str, seconds: float = 2.0) -> dict[str, float]:
+    """Microseconds per physics tick spent in each part of the stack (policy_hz = 100)."""
+    import mujoco
+
+    import cocarry_env.env as env_module
+    from cocarry_env.registry import make
+    from cocarry_env.rollout import resolve_policies
+
+    env = make(scenario, team=TEAM)
+    obs, _ = env.reset(seed=0)
+    policies = resolve_policies(env, None)
+    acc: dict[str, float] = defaultdict(float)
+    for i, (io, ctrl) in enumerate(zip(env.robots, env.controllers, strict=True)):
+        name = f"wbc_{env.possible_agents[i]}"
+        # The controller's share includes reading its state (the one Pinocchio pass).
+        io.read_state = _timed(acc, name, io.read_state)
+        io.read_joints = _timed(acc, name, io.read_joints)
+        ctrl.compute = _timed(acc, name, ctrl.compute)
+    env.mocap.observe = _timed(acc, "mocap", env.mocap.observe)
+    env._true_v_h = _timed(acc, "mocap", env._true_v_h)
+    env.human.before_substep = _timed(acc, "human", env.human.before_substep)
+    env._write_observations = _timed(acc, "observation", env._write_observations)
+    original_step = mujoco.mj_step
+    env_module.mujoco.mj_step = _timed(acc, "physics", original_step)
+    try:
+        steps = int(seconds * env.config.policy_hz)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            t_act = time.perf_counter()
+            actions = {a: policies[a].act(obs[a]) for a in env.agents}
+            acc["aci"] += time.perf_counter() - t_act
+            obs, *_ = env.step(actions)
+        total = time.perf_counter() - t0
+    finally:
+        env_module.mujoco.mj_step = original_step
+    ticks = steps * env.config.substeps
+    out = {k: v / ticks * 1e6 for k, v in acc.items()}
+    out["reward_and_rest"] = total / ticks * 1e6 - sum(out.values())
+    out["total"] = total / ticks * 1e6
+    return out
+
+
+def reset_times(scenario: str, repeats: int = 20) -> dict[str, float]:
+    from cocarry_env.registry import make
+
+    env = make(scenario, team=TEAM)
+    t0 = time.perf_counter()
+    env.reset(seed=0)
+    first = time.perf_counter() - t0
+    again = []
+    for k in range(repeats):
+        t0 = time.perf_counter()
+        env.reset(seed=k)
+        again.append(time.perf_counter() - t0)
+    return {"first_ms": first * 1e3, "repeat_ms": statistics.median(again) * 1e3}
+
+
+def _worker(args: tuple[str, float]) -> float:
+    scenario, seconds = args
+    return run_env(scenario, 100.0, seconds)["steps_per_s"]
+
+
+def worker_scaling(scenario: str, seconds: float) -> dict[str, float]:
+    """Aggregate policy steps/s with 1 and 2 worker processes (one env each)."""
+    ctx = mp.get_context("spawn")
+    out = {}
+    for workers in (1, 2):
+        with ctx.Pool(workers) as pool:
+            pool.map(_worker, [(scenario, 0.2)] * workers)  # warm up imports and compilation
+            t0 = time.perf_counter()
+            pool.map(_worker, [(scenario, seconds)] * workers)
+            wall = time.perf_counter() - t0
+        out[f"steps_per_s_{workers}"] = workers * seconds * 100.0 / wall  # all workers' steps
+    out["speedup_2_vs_1"] = out["steps_per_s_2"] / out["steps_per_s_1"]
+    return out
+
+
+def _memory_probe(scenario: str, conn) -> None:
+    before = _rss_mb()
+    run_env(scenario, 100.0, 2.0)
+    conn.send({"rss_before_mb": before, "rss_after_mb": _rss_mb(),
+               "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024})
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        pages = int(f.read().split()[1])
+    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def memory_per_env(scenario: str) -> dict[str, float]:
+    """Memory of one env in a fresh process: RSS growth from creating and running it."""
+    ctx = mp.get_context("spawn")
+    parent, child = ctx.Pipe()
+    proc = ctx.Process(target=_memory_probe_entry, args=(scenario, child))
+    proc.start()
+    result = parent.recv()
+    proc.join()
+    result["env_mb"] = result["rss_after_mb"] - result["rss_before_mb"]
+    return result
+
+
+def _memory_probe_entry(scenario: str, conn) -> None:
+    # Import the stack first so that the figure is the env's, not the libraries'.
+    import cocarry_env.registry  # noqa: F401
+    import controllers.policies  # noqa: F401
+
+    _memory_probe(scenario, conn)
+
+
+def measure(repeats: int = 3, seconds: float = 3.0) -> dict:
+    result: dict = {"python": sys.version.split()[0], "cpu_count": os.cpu_count(), "scenarios": {}}
+    for scenario in SCENARIOS:
+        raw = [raw_step_us(scenario) for _ in range(repeats)]
+        env100 = [run_env(scenario, 100.0, seconds) for _ in range(repeats)]
+        env1000 = [run_env(scenario, 1000.0, seconds) for _ in range(repeats)]
+        breakdown = [tick_breakdown(scenario) for _ in range(repeats)]
+        parts = {k: _stats([b[k] for b in breakdown]) for k in breakdown[0]}
+        ticks_1k = [1e6 / (e["rtf"] * 1000.0) for e in env1000]  # us per tick at 1 kHz control
+        result["scenarios"][scenario] = {
+            "raw_mj_step_us": _stats(raw),
+            "env_100hz": {k: _stats([e[k] for e in env100]) for k in env100[0]},
+            "env_1000hz": {k: _stats([e[k] for e in env1000]) for k in env1000[0]},
+            "tick_us": parts,
+            "tick_over_mj_step_1000hz": statistics.median(ticks_1k) / statistics.median(raw),
+            "reset": reset_times(scenario),
+        }
+    result["workers"] = worker_scaling("straps", seconds)
+    result["memory"] = memory_per_env("straps")
+    s = result["scenarios"]["straps"]
+    result["targets"] = {
+        "rtf_1000hz_ge_20": {"value": s["env_1000hz"]["rtf"]["median"],
+                             "met": s["env_1000hz"]["rtf"]["median"] >= 20.0},
+        "tick_le_4x_mj_step": {"value": s["tick_over_mj_step_1000hz"],
+                               "met": s["tick_over_mj_step_1000hz"] <= 4.0},
+        "reset_le_20ms": {"value": s["reset"]["repeat_ms"], "met": s["reset"]["repeat_ms"] <= 20.0},
+        "two_workers_ge_1.8x": {"value": result["workers"]["speedup_2_vs_1"],
+                                "met": result["workers"]["speedup_2_vs_1"] >= 1.8},
+        "memory_le_150mb": {"value": result["memory"]["env_mb"], "met": result["memory"]["env_mb"] <= 150.0},
+    }
+    return result
+
+
+def print_report(result: dict) -> None:
+    for scenario, s in result["scenarios"].items():
+        print(f"\n== {scenario} (moca + kairos, ACI) ==")
+        print(f"raw mj_step            {s['raw_mj_step_us']['median']:8.1f} us")
+        for hz in ("100hz", "1000hz"):
+            e = s[f"env_{hz}"]
+            print(f"env at {hz:>6}          {e['rtf']['median']:8.2f} x real time, "
+                  f"{e['steps_per_s']['median']:8.0f} policy steps/s")
+        print("per physics tick (policy 100 Hz):")
+        for k, v in s["tick_us"].items():
+            print(f"  {k:22s} {v['median']:8.1f} us  (min {v['min']:.1f}, max {v['max']:.1f})")
+        print(f"full tick / raw mj_step {s['tick_over_mj_step_1000hz']:7.1f} (at 1 kHz control)")
+        r = s["reset"]
+        print(f"reset: first {r['first_ms']:.0f} ms (settles), then {r['repeat_ms']:.1f} ms")
+    w = result["workers"]
+    print(f"\nworkers: 1 -> {w['steps_per_s_1']:.0f} steps/s, 2 -> {w['steps_per_s_2']:.0f} steps/s "
+          f"({w['speedup_2_vs_1']:.2f}x)")
+    mem = result["memory"]
+    print(f"memory per env: {mem['env_mb']:.0f} MB (process peak {mem['peak_rss_mb']:.0f} MB)")
+    print("\ntargets:")
+    for k, v in result["targets"].items():
+        print(f"  {k:22s} {v['value']:8.2f}  {'met' if v['met'] else 'NOT met'}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="cocarry-bench speed", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=int, default=3, help="runs per figure (median, min, max)")
+    parser.add_argument("--seconds", type=float, default=3.0, help="simulated seconds per env run")
+    parser.add_argument("--out", type=Path, default=Path("results/speed.json"), help="JSON output path")
+    args = parser.parse_args(argv)
+    result = measure(args.repeats, args.seconds)
+    print_report(result)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2))
+    print(f"\nwrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+
