@@ -72,7 +72,8 @@ def rollout(env: CoCarryEnv, policies: Mapping[str, Policy | str] | None = None,
         rec["p_ee"].append([infos[a]["p_ee"] for a in agents])
         rec["v_ee"].append([obs[a][_V_EE] for a in agents])
         rec["v_d"].append([v_d[a] for a in agents])
-        rec["v_adm"].append([np.asarray(getattr(pols[a], "v_adm", np.full(3, np.nan)), float)
+        # np.array copies: policies expose v_adm as a view of their filter's state.
+        rec["v_adm"].append([np.array(getattr(pols[a], "v_adm", np.full(3, np.nan)), dtype=float)
                              for a in agents])
         rec["alpha"].append([float(getattr(pols[a], "alpha", np.nan)) for a in agents])
         rec["f_ee"].append([infos[a]["f_ee"] for a in agents])
