@@ -221,7 +221,9 @@ def build_scene(cfg: SceneConfig) -> tuple[mujoco.MjSpec, SceneLayout]:
     world.add_light(pos=[-3, -3, 3], dir=[1, 1, -1], diffuse=[0.3, 0.3, 0.3])
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[6, 6, 0.05],
                    rgba=[0.82, 0.84, 0.86, 1], contype=1, conaffinity=1)
-    world.add_camera(name="overview", pos=[-2.6, -3.2, 2.6], xyaxes=[0.78, -0.62, 0, 0.3, 0.38, 0.87])
+    # Follows the whole team (the centre of mass of everything), looking from the side.
+    world.add_camera(name="overview", pos=[-1.0, -3.6, 2.4], xyaxes=[1, 0, 0, 0, 0.5, 0.866],
+                     mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM)
 
     obj_spec, centre = _object_spec(cfg)
     obj_name = OBJECT_BODY[cfg.scenario]
