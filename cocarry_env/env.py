@@ -61,6 +61,8 @@ _DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADQACC,
 )
+_LIMIT_KINDS = ("joint_position", "joint_velocity", "actuator_force", "ee_speed")
+_EE_SPEED_LIMIT = 1.7  # [m/s] Franka's Cartesian velocity limit, applied to every robot
 _DIVERGENCE_INDEX = np.array([int(w) for w in _DIVERGENCE_WARNINGS])
 _SETTLE_DAMPING = (40.0, 8.0)  # extra object damping while settling [N s/m], [N m s/rad]
 
@@ -151,6 +153,11 @@ class CoCarryEnv(ParallelEnv):
         self._clipped = np.zeros(n, dtype=int)
         self._obs_clipped = np.zeros(n, dtype=int)
         self._ctrl_saturated = np.zeros(n, dtype=int)
+        # Limit checks at the policy rate: joints beyond their published position or speed
+        # limits, actuators at their force limit, end effector above Franka's Cartesian 1.7 m/s.
+        self._limit_counts = np.zeros((n, 4), dtype=int)
+        self._sat_seen = np.zeros(n, dtype=int)
+        self._act_idx = [np.concatenate([io.ctrl_base_idx, io.ctrl_arm_idx]) for io in self.robots]
 
     # ------------------------------------------------------------------ spaces
     def _obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -193,6 +200,8 @@ class CoCarryEnv(ParallelEnv):
         self._clipped[:] = 0
         self._obs_clipped[:] = 0
         self._ctrl_saturated[:] = 0
+        self._limit_counts[:] = 0
+        self._sat_seen[:] = 0
         self._v_d[:] = 0.0
         for i, (io, ctrl) in enumerate(zip(self.robots, self.controllers, strict=True)):
             state = io.read_state(self.data)
@@ -314,6 +323,7 @@ class CoCarryEnv(ParallelEnv):
         self._step_count += 1
         if reason is None:
             self._write_observations()
+            self._count_limits()
             if self.data.xpos[self._obj_body, 2] < self._obj_z0 - cfg.drop_height:
                 reason = "object_dropped"
         terminated = reason is not None
@@ -421,6 +431,23 @@ class CoCarryEnv(ParallelEnv):
                 self._obs_clipped[i] += 1
                 o[:] = clipped
 
+    def _count_limits(self) -> None:
+        """Count (per policy step) the limits that were or would have been exceeded."""
+        d, m = self.data, self.model
+        for i, io in enumerate(self.robots):
+            rm, state = io.model, io.state
+            q, v = state.q, state.v
+            counts = self._limit_counts[i]
+            counts[0] += bool(((q < rm.q_min - 1e-6) | (q > rm.q_max + 1e-6)).any())
+            counts[1] += bool((np.abs(v) > rm.v_max * (1 + 1e-6)).any())
+            acts = self._act_idx[i]
+            limited = m.actuator_forcelimited[acts].astype(bool)
+            at_limit = np.abs(d.actuator_force[acts]) >= m.actuator_forcerange[acts, 1] * (1 - 1e-9)
+            torque_clipped = self._ctrl_saturated[i] != self._sat_seen[i]  # MOCA's clip to tau_max
+            self._sat_seen[i] = self._ctrl_saturated[i]
+            counts[2] += bool((limited & at_limit).any()) or torque_clipped
+            counts[3] += bool(np.linalg.norm(state.twist_ee_world[:3]) > _EE_SPEED_LIMIT)
+
     def _observations(self) -> dict[str, np.ndarray]:
         return {a: self._obs[i].copy() for i, a in enumerate(self.possible_agents) if a in self.agents
                 or not self.agents}
@@ -441,6 +468,7 @@ class CoCarryEnv(ParallelEnv):
             "actions_clipped": int(self._clipped[i]),
             "obs_clipped": int(self._obs_clipped[i]),
             "torque_saturated_ticks": int(self._ctrl_saturated[i]),
+            "limit_violations": dict(zip(_LIMIT_KINDS, self._limit_counts[i].tolist(), strict=True)),
         }
         info.update(extra)
         return info

@@ -192,3 +192,18 @@ def test_record_video_writes_an_mp4(tmp_path):
     out = record_video(env, tmp_path / "ep.mp4", seed=0, fps=10.0, max_seconds=0.5)
     frames = iio.imread(out)
     assert frames.shape[0] >= 5 and frames.shape[-1] == 3
+
+
+def test_limit_violations_are_counted_in_infos():
+    env = make("closet", team="moca,kairos", action_mode="joint", **FAST)
+    env.reset(seed=0)
+    io = env.robots[1]
+    # Command Kairos's elbow servo 3 rad away: its motor saturates at the UR's torque limit.
+    target = env.data.qpos[io.qpos_idx[3:]].copy()
+    target[2] += 3.0
+    gravity = env.data.qfrc_bias[env.robots[0].qvel_idx[3:]]
+    _, _, _, _, infos = env.step({"moca_0": np.concatenate([np.zeros(3), gravity]),
+                                  "kairos_1": np.concatenate([np.zeros(3), target])})
+    assert infos["kairos_1"]["limit_violations"]["actuator_force"] == 1
+    assert infos["moca_0"]["limit_violations"] == {"joint_position": 0, "joint_velocity": 0,
+                                                   "actuator_force": 0, "ee_speed": 0}
