@@ -47,13 +47,14 @@ class ClosetConfig:
         mass: [kg].
         size: full extents (depth x between human and robots, width y, height z) [m].
         handle_height: height of every grasp point above the floor [m].
-        clearance: initial gap between the closet's bottom and the floor [m].
+        clearance: initial gap between the closet's bottom and the floor [m]; it must exceed
+            the human's down move (0.2 m) or the closet lands on the floor.
     """
 
     mass: float = 6.0
     size: tuple[float, float, float] = (0.30, 0.80, 1.70)
     handle_height: float = 1.00
-    clearance: float = 0.10
+    clearance: float = 0.25
 
     def __post_init__(self) -> None:
         _positive("ClosetConfig", "mass", self.mass)
@@ -98,12 +99,16 @@ class BoxConfig:
         _positive("BoxConfig", "strap_drop", self.strap_drop)
         _non_negative("BoxConfig", "strap_slack", self.strap_slack)
         _positive("BoxConfig", "strap_stiffness_time", self.strap_stiffness_time)
-        bottom = self.anchor_height - self.strap_drop - self.strap_slack - self.size[2]
-        if bottom < 0.25:
+        if self.bottom_height <= 0.0:
             raise ConfigError(
                 "BoxConfig: anchor_height - strap_drop - strap_slack - size[2] must leave the "
-                f"box at least 0.25 m above the floor (room for the 0.2 m down move), got {bottom:.3f} m"
+                f"box above the floor, got {self.bottom_height:.3f} m"
             )
+
+    @property
+    def bottom_height(self) -> float:
+        """Height of the box's bottom above the floor once the straps are taut [m]."""
+        return self.anchor_height - self.strap_drop - self.strap_slack - self.size[2]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -188,6 +193,16 @@ class SceneConfig:
                     f"SceneConfig.team: robot type {robot!r} is unknown; valid: {', '.join(ROBOT_TYPES)}"
                 )
         _positive("SceneConfig", "timestep", self.timestep)
+        # The object must not reach the floor when the human goes down (5 cm margin).
+        down = self.human.path.down
+        bottom = self.closet.clearance if self.scenario == "closet" else self.box.bottom_height
+        if bottom < down + 0.05:
+            part = "closet.clearance" if self.scenario == "closet" else (
+                "box (anchor_height - strap_drop - strap_slack - size[2])")
+            raise ConfigError(
+                f"SceneConfig: {part} = {bottom:.3f} m leaves no room for the human's "
+                f"{down:.2f} m down move; it must be >= {down + 0.05:.3f} m"
+            )
         if self.timestep > 0.01:
             raise ConfigError(f"SceneConfig.timestep must be <= 0.01 s, got {self.timestep!r}")
 
@@ -265,7 +280,7 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     policy_hz: float = 100.0
     action_mode: str = "twist"
-    settle_time: float = 2.0
+    settle_time: float = 4.0
     drop_height: float = 0.3
     end_hold: float = 0.0
 

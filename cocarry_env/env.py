@@ -115,6 +115,7 @@ class CoCarryEnv(ParallelEnv):
         self.mocap = MotionCapture(self.config.mocap, physics_dt=self.physics_dt)
         self._obj_body = self.model.body(self.layout.object_body).id
         obj_joint = self.model.body_jntadr[self._obj_body]
+        self._obj_p0 = self.layout.object_pos.copy()  # the settled start, set by reset()
         self._obj_dof = slice(self.model.jnt_dofadr[obj_joint], self.model.jnt_dofadr[obj_joint] + 6)
         self._nominal = {
             "object_mass": float(self.model.body_mass[self._obj_body]),
@@ -204,16 +205,14 @@ class CoCarryEnv(ParallelEnv):
         self._sat_seen[:] = 0
         self._v_d[:] = 0.0
         for i, (io, ctrl) in enumerate(zip(self.robots, self.controllers, strict=True)):
-            state = io.read_state(self.data)
-            self._x_d[i] = state.p_world_ee
-            self._R_d[i] = state.R_world_ee
-            ctrl.reset(state)
+            self._reset_controller(io, ctrl, from_servo_targets=True)
             self._adm[i].reset()
         self._read_human()
         self.mocap.reset(self.np_random, t0=0.0, v0=self._v_h)
         for i, io in enumerate(self.robots):
             self._offset0[i] = io.state.p_world_ee - self._p_h
-        self._obj_z0 = float(self.data.xpos[self._obj_body, 2])
+        self._obj_p0 = self.data.xpos[self._obj_body].copy()
+        self._obj_z0 = float(self._obj_p0[2])
         self._warnings[:] = self.data.warning.number[_DIVERGENCE_INDEX]
         self._write_observations()
         return self._observations(), {a: self._info(i, {}) for i, a in enumerate(self.agents)}
@@ -237,6 +236,14 @@ class CoCarryEnv(ParallelEnv):
         if not (math.isfinite(slack) and slack >= 0):
             raise ConfigError(f"reset option strap_slack must be >= 0 [m], got {slack!r}")
         if m.ntendon:
+            # The same floor-clearance rule as SceneConfig, for the slack given here.
+            scene = self.config.scene
+            room = scene.box.bottom_height + scene.box.strap_slack - (self.human.path.config.down + 0.05)
+            if slack > room + 1e-12:
+                raise ConfigError(
+                    f"reset option strap_slack = {slack!r} m would leave the box no room for the "
+                    f"human's down move; it must be <= {room:.3f} m"
+                )
             base = nom["tendon_range"][:, 1] - self.config.scene.box.strap_slack
             m.tendon_range[:, 1] = base + slack
         if "mocap" in options:
@@ -260,14 +267,18 @@ class CoCarryEnv(ParallelEnv):
             state = np.zeros(mujoco.mj_stateSize(self.model, spec))
             mujoco.mj_getState(self.model, self.data, state, spec)
             tares = np.array([io.f_tare_world for io in self.robots])
-            self._settled[key] = (state, tares, self.human.hold.copy())
+            self._settled[key] = (state, tares, self.human.hold.copy(), self._x_d.copy(), self._R_d.copy())
             cached = self._settled[key]
-        state, tares, hold = cached
+        state, tares, hold, x_d, R_d = cached
         mujoco.mj_setState(self.model, self.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
         self.data.time = 0.0
         for io, tare in zip(self.robots, tares, strict=True):
             io.f_tare_world[:] = tare
         self.human.hold[:] = hold
+        # The settled reference: each robot holds its load with an impedance or servo offset
+        # from it; restarting from the sagged pose would drop the load a second time.
+        self._x_d[:] = x_d
+        self._R_d[:] = R_d
         mujoco.mj_forward(self.model, self.data)
 
     def _settle(self) -> None:
@@ -280,19 +291,16 @@ class CoCarryEnv(ParallelEnv):
             state = io.read_state(d)
             self._x_d[i] = state.p_world_ee
             self._R_d[i] = state.R_world_ee
-            ctrl.reset(state)
+            self._reset_controller(io, ctrl, from_servo_targets=False)
         self._v_d[:] = 0.0
         m.dof_damping[self._obj_dof][:3] += _SETTLE_DAMPING[0]
         m.dof_damping[self._obj_dof][3:] += _SETTLE_DAMPING[1]
         n_settle = int(round(self.config.settle_time / self.physics_dt))
         try:
-            for k in range(n_settle):
+            for _ in range(n_settle):
                 self.human.settle_substep(d, self.physics_dt)
                 self._control_tick()
                 mujoco.mj_step(m, d)
-                # Release the extra damping for the last quarter so the tare sees free hanging.
-                if k == (3 * n_settle) // 4:
-                    m.dof_damping[:] = self._nominal["dof_damping"]
         finally:
             m.dof_damping[:] = self._nominal["dof_damping"]
         if not np.isfinite(d.qpos).all():
@@ -300,6 +308,14 @@ class CoCarryEnv(ParallelEnv):
         mujoco.mj_forward(m, d)
         for io in self.robots:
             io.tare(d)
+
+    def _reset_controller(self, io: RobotIO, ctrl, from_servo_targets: bool) -> None:
+        state = io.read_state(self.data)
+        if io.drive == "position" and from_servo_targets:
+            # After settling: continue from the servos' set points, not the sagged angles.
+            ctrl.reset(state, arm_target=self.data.ctrl[io.ctrl_arm_idx])
+        else:
+            ctrl.reset(state)
 
     # ------------------------------------------------------------------ step
     def step(self, actions: dict[str, np.ndarray]):
@@ -483,8 +499,8 @@ class CoCarryEnv(ParallelEnv):
         return self.data.xpos[self._obj_body].copy()
 
     def object_goal(self) -> np.ndarray:
-        """Where the object should be when the path ends: moved with the human's path."""
-        return self.layout.object_pos + self.human.path.end_offset
+        """Where the object should be when the path ends: its settled start moved by the path."""
+        return self._obj_p0 + self.human.path.end_offset
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":

@@ -108,15 +108,19 @@ def test_unknown_names_list_the_valid_ones():
 
 
 def test_reset_options_change_the_physics():
-    env = make("straps", team="moca,kairos", **FAST)
+    env = make("straps", team="moca,kairos", **{**FAST, "settle_time": 2.0})
+
+    def support() -> float:  # vertical load carried by the robots' hands and the human [N]
+        robots = sum(-io.raw_wrist_force(env.data)[2] for io in env.robots)
+        return robots + env.human.hold[:, 2].sum()
+
     env.reset(seed=0)
-    f_nominal = sum(-io.raw_wrist_force(env.data)[2] for io in env.robots)
+    nominal = support()
+    np.testing.assert_allclose(nominal, 12.0 * 9.81, rtol=0.05)
     env.reset(seed=0, options={"object_mass": 18.0})
-    f_heavy = sum(-io.raw_wrist_force(env.data)[2] for io in env.robots)
-    assert f_heavy > f_nominal + 20.0  # half of the extra 6 kg, at least, lands on the robots
-    env.reset(seed=0)  # and back: the nominal settled state is reused
-    f_again = sum(-io.raw_wrist_force(env.data)[2] for io in env.robots)
-    assert f_again == pytest.approx(f_nominal, abs=1e-9)
+    np.testing.assert_allclose(support(), 18.0 * 9.81, rtol=0.05)
+    env.reset(seed=0)  # and back: the nominal settled state is reused exactly
+    assert support() == nominal
 
 
 def test_joint_action_mode_passes_commands_through():
@@ -205,5 +209,6 @@ def test_limit_violations_are_counted_in_infos():
     _, _, _, _, infos = env.step({"moca_0": np.concatenate([np.zeros(3), gravity]),
                                   "kairos_1": np.concatenate([np.zeros(3), target])})
     assert infos["kairos_1"]["limit_violations"]["actuator_force"] == 1
-    assert infos["moca_0"]["limit_violations"] == {"joint_position": 0, "joint_velocity": 0,
-                                                   "actuator_force": 0, "ee_speed": 0}
+    # The yank travels through the closet to MOCA too; every kind is reported for every robot.
+    assert set(infos["moca_0"]["limit_violations"]) == {"joint_position", "joint_velocity",
+                                                        "actuator_force", "ee_speed"}

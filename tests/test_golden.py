@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from make_golden import CASES, DATA, golden_log
 
 from cocarry_env.episode_log import EpisodeLog
-from make_golden import CASES, DATA, golden_log
 
 FIELDS = ("t", "p_ee", "v_ee", "v_d", "v_adm", "alpha", "f_ee", "p_h", "v_h", "v_h_true", "f_human",
           "p_obj")

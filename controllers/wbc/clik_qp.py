@@ -331,10 +331,18 @@ class ClikController:
         self.qp_calls = 0  # ticks that called ProxQP (all of them unless qp_shortcut)
 
     # ----------------------------------------------------------------------------- protocol
-    def reset(self, state: RobotState) -> None:
-        """Start an episode: new QP (cold, deterministic), arm target = measured arm joints
-        (clipped into the joint limits)."""
+    def reset(self, state: RobotState, arm_target: np.ndarray | None = None) -> None:
+        """Start an episode: new QP (cold, deterministic), arm target = the measured arm joints
+        or, when given, ``arm_target`` (the servos' current set point: a servo holding a load
+        sits off its target, and restarting from the measured angles would drop the load);
+        clipped into the joint limits."""
         np.clip(state.q, self._q_min, self._q_max, out=self._q_cmd)
+        if arm_target is not None:
+            target = np.asarray(arm_target, dtype=float)
+            if target.shape != (self.model.n_arm,):
+                raise ConfigError(
+                    f"arm_target must have n_a = {self.model.n_arm} entries, got {target.shape}")
+            np.clip(target, self._q_min[N_BASE:], self._q_max[N_BASE:], out=self._q_cmd[N_BASE:])
         self._q_cmd[:N_BASE] = state.q[:N_BASE]
         qp = proxqp.dense.QP(self.model.nv, 0, 0, True)
         st = qp.settings

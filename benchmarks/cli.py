@@ -1,0 +1,341 @@
+"""``cocarry-bench``: the paper's ACI-vs-admittance comparison and the deformation sweep.
+
+Examples::
+
+    cocarry-bench                                   # the default comparison (see --help)
+    cocarry-bench --scenario straps closet --controllers aci admittance sb3:model.zip \\
+        --team moca,kairos --seeds 5 --out results/
+    cocarry-bench sweep --slack 0 0.03 0.06 0.09 0.12 0.14 --seeds 3 --out results/sweep
+    cocarry-bench sweep --backend ray --ray-address auto --seeds 20 --out results/sweep
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+import textwrap
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from benchmarks import parallel, plots, report
+from benchmarks.runs import (
+    BUILTIN_CONTROLLERS,
+    SCENARIO_NAMES,
+    Randomisation,
+    RunSpec,
+    check_spec,
+    parse_controller,
+)
+from cocarry_env.errors import CocarryError
+
+DEFAULT_SEEDS = 10
+DEFAULT_SWEEP_SEEDS = 3
+DEFAULT_SLACKS = (0.0, 0.03, 0.06, 0.09, 0.12, 0.14)
+# Measured on the development machine (2 cores, shared): see the --help epilog.
+EPISODE_WALL_HINT = "10-17 s wall time each on one core (2-3x real time, settling included)"
+DEFAULT_JOB_HINT = "3-6 minutes on 2 cores"
+
+_RANDOMISATION = Randomisation()
+
+
+def _paragraphs(*paras: str) -> str:
+    # Raw formatting keeps the epilog's lists; wrap the prose ourselves.
+    return "\n\n".join(textwrap.fill(p, 88) for p in paras)
+
+
+def smoke_overrides() -> dict[str, Any]:
+    """A tiny episode (about 2 s simulated) for checking an install or a pipeline.
+
+    Short moves in all three sub-movements, short pauses, and 0.3 s of settling.
+    """
+    from cocarry_env.config import HumanConfig
+    from cocarry_env.path import PathConfig
+
+    path = PathConfig(backwards=0.1, sideways=0.05, down=0.02, up=0.02, start_delay=0.1,
+                      pause=0.1, end_hold=0.1)
+    return {"human": HumanConfig(path=path), "settle_time": 0.3}
+
+
+def _add_common(p: argparse.ArgumentParser, *, seeds: int) -> None:
+    p.add_argument("--controllers", nargs="+", default=list(BUILTIN_CONTROLLERS),
+                   metavar="NAME",
+                   help="controllers to compare, each applied to every robot: aci, admittance, "
+                        "sb3:PATH or sb3:ALGO:PATH (a stable-baselines3 zip, e.g. cocarry-train's "
+                        "model.zip, loaded with the VecNormalize/residual settings saved beside "
+                        "it; ALGO from its train_config.json, else PPO) (default: %(default)s)")
+    p.add_argument("--team", default="moca,kairos",
+                   help="robot types, comma separated (default: %(default)s)")
+    p.add_argument("--seeds", type=int, default=seeds, metavar="N",
+                   help="seeds per combination, 0..N-1 from --first-seed (default: %(default)s)")
+    p.add_argument("--first-seed", type=int, default=0, help="first seed (default: 0)")
+    p.add_argument("--out", type=Path, required=False, default=None,
+                   help="output folder (default: results/ or results/sweep)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: os.cpu_count(), here "
+                        f"{parallel.default_workers()}); 1 runs in this process")
+    p.add_argument("--backend", choices=parallel.BACKENDS, default="local",
+                   help="local process pool or Ray tasks (pip install 'cocarry[ray]')")
+    p.add_argument("--ray-address", default=None,
+                   help="Ray cluster address, e.g. auto or ray://head:10001 (default: start a "
+                        "local Ray instance)")
+    p.add_argument("--force", action="store_true",
+                   help="rerun runs already finished under --out (default: skip them)")
+    p.add_argument("--no-randomise", action="store_true",
+                   help="run every seed on the nominal scenario (only the noise seed differs)")
+    p.add_argument("--max-steps", type=int, default=None,
+                   help="cut every episode after this many policy steps")
+    p.add_argument("--smoke", action="store_true",
+                   help="tiny episodes (0.1 m backwards, 5 cm sideways, 2 cm down-up, 0.3 s "
+                        "settling) to check the pipeline in seconds; numbers are meaningless")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-plots", action="store_true", help="write tables and JSON only")
+
+
+_RANDOM_HELP = f"""\
+what a seed varies (each from np.random.default_rng(seed), the same draw for every scenario
+and controller, so comparisons are paired):
+  - human pace: path speed and vertical_speed x (1 + U(-{_RANDOMISATION.speed_rel:g}, \
+{_RANDOMISATION.speed_rel:g})) (0.25 m/s nominal)
+  - object mass: x (1 + U(-{_RANDOMISATION.mass_rel:g}, {_RANDOMISATION.mass_rel:g}))
+  - strap slack (straps): + U(0, {_RANDOMISATION.slack_max:g}) m
+  - motion-capture noise_std: U(0, {_RANDOMISATION.mocap_noise_max:g}) m/s
+  env and policies are reset with the seed itself. --no-randomise turns the draws off.
+"""
+
+
+def compare_parser() -> argparse.ArgumentParser:
+    """The parser of the comparison (the default command)."""
+    p = argparse.ArgumentParser(
+        prog="cocarry-bench",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=_paragraphs(
+            "Compare controllers on the paper's co-carrying scenarios (Sec. V): every "
+            "scenario x controller x seed, in parallel. Prints mean ± SE over seeds of D_AM "
+            "(Fig. 4 entries per robot), alpha, wrist-force amplitude, human force and "
+            "success; writes results.json, results.csv, table.txt, the runs' EpisodeLogs "
+            "(logs/*.npz) and the paper's figures (fig3_*.png, fig4_*.png, fig5.png).",
+            "Subcommand: 'cocarry-bench sweep --help' for the strap-slack sweep.",
+        ),
+        epilog=(
+            _RANDOM_HELP
+            + "\n"
+            + _paragraphs(
+                f"Without arguments: both scenarios, aci vs admittance, moca,kairos, "
+                f"{DEFAULT_SEEDS} seeds = {4 * DEFAULT_SEEDS} episodes of about 27 s "
+                f"simulated, {EPISODE_WALL_HINT} on the development machine, where the "
+                f"default job took {DEFAULT_JOB_HINT}: under 15 minutes even on a machine "
+                "twice as slow.",
+                "A rerun with the same --out skips finished runs (resume after a kill); "
+                "--force reruns them.",
+            )
+        ),
+    )
+    p.add_argument("--scenario", nargs="+", default=list(SCENARIO_NAMES),
+                   choices=SCENARIO_NAMES, help="scenarios (default: both)")
+    _add_common(p, seeds=DEFAULT_SEEDS)
+    return p
+
+
+def sweep_parser() -> argparse.ArgumentParser:
+    """The parser of ``cocarry-bench sweep``."""
+    p = argparse.ArgumentParser(
+        prog="cocarry-bench sweep",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=_paragraphs(
+            "Deformation sweep on the straps scenario: strap slack (BoxConfig.strap_slack, the "
+            "extra length of every strap segment) from taut, near rigid, to very slack, for "
+            "each controller. Prints and writes sweep.csv (D_AM averaged over robots, human "
+            "force, success; mean ± SE over seeds) and sweep.png, plus results.json and the "
+            "logs.",
+            "Range: the box must hang high enough for the human's 0.2 m down move plus 5 cm "
+            "(SceneConfig: anchor_height - strap_drop - strap_slack - size_z >= 0.25 m), which "
+            "with the paper's geometry (1.40 - 0.10 - slack - 0.90) allows just under 0.15 m of "
+            "slack (0.15 itself fails the check by floating-point rounding). The sweep keeps the "
+            "paper's geometry "
+            "and spans 0-0.14 m rather than lowering the strap drop, so every step is the "
+            "same rig; 0.14 m is 1.4x the strap drop, already very slack."
+        ),
+        epilog=_RANDOM_HELP.replace(
+            f"  - strap slack (straps): + U(0, {_RANDOMISATION.slack_max:g}) m\n",
+            "  - strap slack: not drawn (it is the swept variable)\n",
+        ),
+    )
+    p.add_argument("--slack", nargs="+", type=float, default=list(DEFAULT_SLACKS),
+                   metavar="M", help="strap slack values [m] (default: %(default)s)")
+    _add_common(p, seeds=DEFAULT_SWEEP_SEEDS)
+    return p
+
+
+def _specs(args: argparse.Namespace, scenarios: Sequence[str], slacks: Sequence[float | None],
+           randomisation: Randomisation) -> list[RunSpec]:
+    overrides = smoke_overrides() if args.smoke else {}
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    return [
+        RunSpec(scenario=sc, controller=ctrl, team=args.team, seed=seed, strap_slack=slack,
+                randomisation=randomisation, max_steps=args.max_steps,
+                overrides=tuple(sorted(overrides.items())))
+        for sc in scenarios for slack in slacks for ctrl in args.controllers for seed in seeds
+    ]
+
+
+def _validate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
+    if args.seeds < 1:
+        parser.error("--seeds must be >= 1")
+    if args.workers is not None and args.workers < 1:
+        parser.error("--workers must be >= 1")
+    for ctrl in args.controllers:
+        try:
+            kind, _, path = parse_controller(ctrl)
+        except CocarryError as exc:
+            parser.error(str(exc))
+        if kind == "sb3" and not Path(path).exists():
+            parser.error(f"--controllers {ctrl}: no model file at {path}")
+
+
+def _config(args: argparse.Namespace, command: str, randomisation: Randomisation,
+            argv: Sequence[str]) -> dict[str, Any]:
+    return {
+        "command": command,
+        "argv": list(argv),
+        "controllers": args.controllers,
+        "team": args.team,
+        "seeds": list(range(args.first_seed, args.first_seed + args.seeds)),
+        "randomisation": dataclasses.asdict(randomisation),
+        "randomisation_description": randomisation.describe()
+        + ("; strap slack is the swept variable, not drawn" if command == "sweep" else ""),
+        "backend": args.backend,
+        "workers": args.workers or parallel.default_workers(),
+        "ray_address": args.ray_address,
+        "max_steps": args.max_steps,
+        "smoke": args.smoke,
+        "overrides": {k: repr(v) for k, v in (smoke_overrides() if args.smoke else {}).items()},
+    }
+
+
+def _execute(args: argparse.Namespace, specs: list[RunSpec]) -> parallel.BatchResult:
+    for spec in {(s.scenario, s.team, s.strap_slack, s.overrides): s for s in specs}.values():
+        check_spec(spec)  # fail on a bad slack or team before any run starts
+    t0 = time.perf_counter()
+    batch = parallel.run_all(specs, args.out, workers=args.workers, backend=args.backend,
+                             ray_address=args.ray_address, force=args.force,
+                             progress=not args.no_progress)
+    wall = time.perf_counter() - t0
+    ran = [r for r in batch.results if r.record.get("timing")]
+    episode = [r.record["timing"]["episode_wall_s"] for r in ran]
+    rtf = [r.record["timing"]["realtime_factor"] for r in ran]
+    print(f"\n{len(batch.results)} runs ({batch.ran} simulated now, {batch.skipped} already "
+          f"done, {len(batch.failed)} failed) in {wall:.1f} s")
+    if episode:
+        print(f"episode wall time: mean {sum(episode) / len(episode):.1f} s, max "
+              f"{max(episode):.1f} s; simulated/real time: mean {sum(rtf) / len(rtf):.2f}x "
+              "(per episode on one worker, incl. settling)")
+    return batch
+
+
+def _write_outputs(args, batch, config) -> dict:
+    out: Path = args.out
+    groups = report.group_results(batch.results)
+    report.write_results_json(out / "results.json", config=config, results=batch.results,
+                              groups=groups, failed=batch.failed)
+    report.write_csv(out / "results.csv", report.run_rows(batch.results))
+    return groups
+
+
+def compare_main(argv: Sequence[str]) -> int:
+    parser = compare_parser()
+    args = parser.parse_args(argv)
+    _validate(args, parser)
+    args.out = args.out or Path("results")
+    randomisation = Randomisation.none() if args.no_randomise else _RANDOMISATION
+    specs = _specs(args, args.scenario, [None], randomisation)
+    batch = _execute(args, specs)
+    if not batch.results:
+        print("no run finished; nothing to report", file=sys.stderr)
+        return 1
+    groups = _write_outputs(args, batch, _config(args, "compare", randomisation, argv))
+    table = report.comparison_table(groups)
+    from benchmarks.runs import atomic_write_text
+
+    atomic_write_text(args.out / "table.txt", table + "\n")
+    print()
+    print(table)
+    figures = []
+    if not args.no_plots:
+        from cocarry_env.episode_log import EpisodeLog
+
+        logs = {}
+        for key, group in groups.items():
+            rep = report.representative(group)
+            logs[(key.scenario, key.controller)] = (EpisodeLog.load(rep.log_path),
+                                                    rep.spec["seed"])
+        figures = plots.plot_all(groups, args.out, logs)
+    _print_paths(args.out, ["table.txt", "results.json", "results.csv"], figures)
+    return 1 if batch.failed else 0
+
+
+def sweep_main(argv: Sequence[str]) -> int:
+    parser = sweep_parser()
+    args = parser.parse_args(argv)
+    _validate(args, parser)
+    if any(not (math.isfinite(s) and s >= 0) for s in args.slack):
+        parser.error("--slack values must be finite and >= 0 [m]")
+    args.out = args.out or Path("results/sweep")
+    base = Randomisation.none() if args.no_randomise else _RANDOMISATION
+    randomisation = dataclasses.replace(base, slack_max=0.0)  # slack is the swept variable
+    specs = _specs(args, ["straps"], sorted(set(args.slack)), randomisation)
+    try:
+        for slack in sorted(set(args.slack)):
+            check_spec(dataclasses.replace(specs[0], strap_slack=slack))
+    except CocarryError as exc:
+        parser.error(f"--slack: {exc}")
+    batch = _execute(args, specs)
+    if not batch.results:
+        print("no run finished; nothing to report", file=sys.stderr)
+        return 1
+    groups = _write_outputs(args, batch, _config(args, "sweep", randomisation, ["sweep", *argv]))
+    report.write_csv(args.out / "sweep.csv", report.sweep_rows(groups))
+    table = report.sweep_table(groups)
+    print()
+    print(table)
+    figures = [] if args.no_plots else [plots.plot_sweep(list(groups.values()),
+                                                         args.out / "sweep.png")]
+    _print_paths(args.out, ["sweep.csv", "results.json", "results.csv"], figures)
+    return 1 if batch.failed else 0
+
+
+def _print_paths(out: Path, files: Sequence[str], figures: Sequence[Path]) -> None:
+    print(f"\nresults in {report.relpath(out)}/:")
+    for name in files:
+        print(f"  {report.relpath(out / name)}")
+    print(f"  {report.relpath(out / 'logs')}/*.npz (EpisodeLog per run), "
+          f"{report.relpath(out / 'runs')}/*.json (record per run)")
+    for fig in figures:
+        print(f"  {report.relpath(fig)}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``cocarry-bench``; returns the exit status (1 if a run failed)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if argv and argv[0] == "sweep":
+            return sweep_main(argv[1:])
+        if argv and argv[0] == "speed":
+            from benchmarks import speed
+
+            return speed.main(argv[1:])
+        return compare_main(argv)
+    except CocarryError as exc:
+        print(f"cocarry-bench: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("\ninterrupted; finished runs are saved, rerun the same command to resume",
+              file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

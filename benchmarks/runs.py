@@ -1,0 +1,527 @@
+"""One benchmark run: what it is (:class:`RunSpec`), what a seed varies, and running it.
+
+A run is one episode of one scenario with one controller on every robot of a team, seeded.
+:func:`simulate` runs it and returns the log and a JSON-ready record, touching no files, so
+it can run in another process or on a Ray worker; :class:`RunStore` writes the result under
+an output folder atomically; :func:`run_one` does both.
+
+What a seed varies (:class:`Randomisation`). Everything is drawn from
+``np.random.default_rng(seed)`` in a fixed order, so the same seed gives the same human,
+object and sensors for every scenario and controller (common random numbers: differences
+between controllers are not drowned by differences between draws):
+
+1. human pace: the path's ``speed`` and ``vertical_speed`` both scaled by one factor
+   ``1 + U(-speed_rel, speed_rel)`` (default +-10 %, so 0.25 m/s becomes 0.225-0.275 m/s);
+2. object mass: ``nominal * (1 + U(-mass_rel, mass_rel))`` (default +-5 %);
+3. strap slack (straps only): ``nominal + U(0, slack_max)`` (default 0-0.02 m);
+4. motion-capture noise: ``MocapConfig.noise_std = U(0, mocap_noise_max)`` (default
+   0-0.01 m/s);
+
+and the env and policies are reset with ``seed`` itself (the noise realisation). The values
+reach the env as reset options (``object_mass``, ``path``, ``strap_slack``, ``mocap``).
+
+Layout of an output folder::
+
+    out/runs/<run-id>.json   one record per finished run (written last: it marks "done")
+    out/logs/<run-id>.npz    the run's EpisodeLog
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import json
+import math
+import os
+import tempfile
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from cocarry_env.episode_log import EpisodeLog
+from cocarry_env.errors import ConfigError, UnknownNameError
+
+SCENARIO_NAMES: tuple[str, ...] = ("straps", "closet")
+BUILTIN_CONTROLLERS: tuple[str, ...] = ("aci", "admittance")
+SB3_PREFIX = "sb3:"
+SB3_ALGOS: tuple[str, ...] = ("A2C", "DDPG", "PPO", "SAC", "TD3")
+
+
+# ---------------------------------------------------------------------------- randomisation
+
+
+@dataclass(frozen=True, kw_only=True)
+class Randomisation:
+    """How much a seed varies the human, the object and the sensors (module docstring).
+
+    Attributes:
+        speed_rel: relative half-range of the human's pace [-], in [0, 1).
+        mass_rel: relative half-range of the object's mass [-], in [0, 1).
+        slack_max: largest extra strap slack (straps only) [m], >= 0.
+        mocap_noise_max: largest motion-capture velocity noise std [m/s], >= 0.
+    """
+
+    speed_rel: float = 0.10
+    mass_rel: float = 0.05
+    slack_max: float = 0.02
+    mocap_noise_max: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("speed_rel", "mass_rel"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0.0 <= value < 1.0):
+                raise ConfigError(f"Randomisation.{name} must be in [0, 1), got {value!r}")
+        for name in ("slack_max", "mocap_noise_max"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+                raise ConfigError(f"Randomisation.{name} must be finite and >= 0, got {value!r}")
+
+    @classmethod
+    def none(cls) -> Randomisation:
+        """No variation: every seed runs the nominal scenario (only the noise seed differs)."""
+        return cls(speed_rel=0.0, mass_rel=0.0, slack_max=0.0, mocap_noise_max=0.0)
+
+    def draw(self, seed: int) -> Draw:
+        """The seed's factors; all four are always drawn so the streams stay aligned."""
+        rng = np.random.default_rng(seed)
+        u_speed, u_mass, u_slack, u_noise = rng.uniform(0.0, 1.0, size=4)
+        return Draw(
+            speed_factor=1.0 + self.speed_rel * (2.0 * u_speed - 1.0),
+            mass_factor=1.0 + self.mass_rel * (2.0 * u_mass - 1.0),
+            slack_extra=self.slack_max * u_slack,
+            mocap_noise_std=self.mocap_noise_max * u_noise,
+        )
+
+    def describe(self) -> str:
+        """One line per varied quantity, for ``--help`` and results.json."""
+        return (
+            f"human pace (path speed and vertical_speed) x (1 +- U({self.speed_rel:g})); "
+            f"object mass x (1 +- U({self.mass_rel:g})); "
+            f"strap slack + U(0, {self.slack_max:g}) m (straps only); "
+            f"motion-capture noise_std U(0, {self.mocap_noise_max:g}) m/s; "
+            "all from np.random.default_rng(seed), and env/policies reset with seed"
+        )
+
+
+class Draw(NamedTuple):
+    """One seed's randomisation factors (see :meth:`Randomisation.draw`)."""
+
+    speed_factor: float
+    mass_factor: float
+    slack_extra: float
+    mocap_noise_std: float
+
+
+# ---------------------------------------------------------------------------- run spec
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunSpec:
+    """Everything that decides one run; equal specs give equal results.
+
+    Attributes:
+        scenario: ``"straps"`` or ``"closet"``.
+        controller: ``"aci"``, ``"admittance"`` or ``"sb3:[ALGO:]PATH"`` (a saved
+            stable-baselines3 model; without ALGO, the one in cocarry-train's
+            ``train_config.json`` beside it, else PPO); every robot runs it.
+        team: robot types, e.g. ``("moca", "kairos")``.
+        seed: the run's seed (randomisation draws and env/policy resets).
+        strap_slack: nominal strap slack [m] (the deformation sweep), built into the scene
+            through ``BoxConfig.strap_slack``; None keeps the scenario's.
+        randomisation: what the seed varies.
+        max_steps: cut the episode after this many policy steps; None runs the whole path.
+        overrides: extra ``make`` overrides (EnvConfig/SceneConfig fields) as sorted
+            (name, value) pairs; values must be picklable with a deterministic ``repr``
+            (the frozen config dataclasses are).
+    """
+
+    scenario: str
+    controller: str
+    team: tuple[str, ...] = ("moca", "kairos")
+    seed: int = 0
+    strap_slack: float | None = None
+    randomisation: Randomisation = field(default_factory=Randomisation)
+    max_steps: int | None = None
+    overrides: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.scenario not in SCENARIO_NAMES:
+            raise UnknownNameError(
+                f"RunSpec.scenario {self.scenario!r} is unknown; valid: {', '.join(SCENARIO_NAMES)}"
+            )
+        parse_controller(self.controller)  # raises on a bad name
+        if isinstance(self.team, str):
+            object.__setattr__(self, "team", tuple(t.strip() for t in self.team.split(",") if t))
+        object.__setattr__(self, "team", tuple(self.team))
+        if not self.team:
+            raise ConfigError("RunSpec.team is empty; give robot types, e.g. ('moca', 'kairos')")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
+            raise ConfigError(f"RunSpec.seed must be an int, got {self.seed!r}")
+        object.__setattr__(self, "seed", int(self.seed))
+        if self.strap_slack is not None:
+            if self.scenario != "straps":
+                raise ConfigError("RunSpec.strap_slack applies only to scenario 'straps'")
+            if not (math.isfinite(self.strap_slack) and self.strap_slack >= 0.0):
+                raise ConfigError(f"RunSpec.strap_slack must be >= 0 [m], got {self.strap_slack!r}")
+            object.__setattr__(self, "strap_slack", float(self.strap_slack))
+        if self.max_steps is not None and not (
+            isinstance(self.max_steps, int) and self.max_steps >= 1
+        ):
+            raise ConfigError(
+                f"RunSpec.max_steps must be an int >= 1 or None, got {self.max_steps!r}"
+            )
+        if isinstance(self.overrides, dict):
+            object.__setattr__(self, "overrides", tuple(sorted(self.overrides.items())))
+        object.__setattr__(self, "overrides", tuple(sorted(tuple(p) for p in self.overrides)))
+
+    @property
+    def team_name(self) -> str:
+        """The team as the CLI spells it, ``"moca,kairos"``."""
+        return ",".join(self.team)
+
+    @property
+    def run_id(self) -> str:
+        """A file-name-safe id: readable fields and a hash of the whole spec."""
+        digest = hashlib.sha1(repr(self.to_dict()).encode()).hexdigest()[:10]
+        ctrl = parse_controller(self.controller)[0]
+        if ctrl == "sb3":
+            ctrl = "sb3-" + _safe(Path(parse_controller(self.controller)[2]).stem)
+        parts = [self.scenario, ctrl, "-".join(self.team), f"s{self.seed}"]
+        if self.strap_slack is not None:
+            parts.append(f"slack{self.strap_slack:.3f}")
+        return "_".join(_safe(p) for p in parts) + "_" + digest
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready description (overrides by ``repr``)."""
+        return {
+            "scenario": self.scenario,
+            "controller": self.controller,
+            "team": list(self.team),
+            "seed": self.seed,
+            "strap_slack": self.strap_slack,
+            "randomisation": dataclasses.asdict(self.randomisation),
+            "max_steps": self.max_steps,
+            "overrides": {k: repr(v) for k, v in self.overrides},
+        }
+
+
+def _safe(text: str) -> str:
+    return "".join(c if c.isalnum() or c in "-." else "-" for c in text)
+
+
+def parse_controller(name: str) -> tuple[str, str | None, str | None]:
+    """Split a controller name into (kind, sb3 algorithm or None, sb3 model path).
+
+    Raises:
+        UnknownNameError: not ``aci``, ``admittance`` or ``sb3:[ALGO:]PATH``.
+    """
+    if name in BUILTIN_CONTROLLERS:
+        return name, None, None
+    if isinstance(name, str) and name.startswith(SB3_PREFIX):
+        rest = name[len(SB3_PREFIX):]
+        algo, sep, path = rest.partition(":")
+        if sep and algo.upper() in SB3_ALGOS:
+            return "sb3", algo.upper(), path
+        if rest:
+            return "sb3", None, rest  # the algorithm comes from train_config.json, else PPO
+    raise UnknownNameError(
+        f"unknown controller {name!r}; valid: {', '.join(BUILTIN_CONTROLLERS)}, "
+        f"sb3:PATH or sb3:ALGO:PATH with ALGO one of {', '.join(SB3_ALGOS)}"
+    )
+
+
+# ---------------------------------------------------------------------------- simulation
+
+
+@functools.cache
+def code_fingerprint() -> str:
+    """A hash of the simulator's and controllers' sources and assets.
+
+    Stored with every run, so a resumed batch can tell runs made by other code apart (the
+    spec alone cannot: the same spec on changed physics gives other numbers).
+    """
+    root = Path(__file__).resolve().parent.parent
+    digest = hashlib.sha1()
+    for package in ("cocarry_env", "controllers", "assets"):
+        for path in sorted((root / package).rglob("*")):
+            if path.suffix in (".py", ".xml") and path.is_file():
+                digest.update(path.relative_to(root).as_posix().encode())
+                digest.update(path.read_bytes())
+    return digest.hexdigest()[:12]
+
+
+
+class RunOutput(NamedTuple):
+    """What :func:`simulate` returns: the JSON-ready record and the episode log."""
+
+    record: dict[str, Any]
+    log: EpisodeLog
+
+
+class RunResult(NamedTuple):
+    """A stored run: its record (with ``summary``) and where its log lies."""
+
+    record: dict[str, Any]
+    log_path: Path
+
+    @property
+    def summary(self) -> dict[str, float]:
+        return self.record["summary"]
+
+    @property
+    def spec(self) -> dict[str, Any]:
+        return self.record["spec"]
+
+
+_ENV_CACHE: OrderedDict[str, Any] = OrderedDict()
+_ENV_CACHE_SIZE = 4  # compiled envs kept per process; a sweep step each at most
+
+
+def build_overrides(spec: RunSpec) -> dict[str, Any]:
+    """The ``make`` overrides of a spec (its own plus the sweep's ``box``)."""
+    from cocarry_env.registry import build_config  # MuJoCo import deferred to the worker
+
+    overrides = dict(spec.overrides)
+    if spec.strap_slack is not None:
+        base = build_config(spec.scenario, spec.team, **overrides).scene.box
+        overrides["box"] = dataclasses.replace(base, strap_slack=spec.strap_slack)
+    return overrides
+
+
+def check_spec(spec: RunSpec) -> None:
+    """Build the spec's config without simulating, so bad values fail before a batch starts.
+
+    Raises:
+        CocarryError: from the config classes, naming the field and its valid range.
+    """
+    from cocarry_env.registry import build_config
+
+    build_config(spec.scenario, spec.team, **build_overrides(spec))
+
+
+def _env_for(spec: RunSpec):
+    from cocarry_env.registry import make
+
+    overrides = build_overrides(spec)
+    key = repr((spec.scenario, spec.team, sorted(overrides.items())))
+    env = _ENV_CACHE.get(key)
+    if env is None:
+        env = make(spec.scenario, team=spec.team, **overrides)
+        _ENV_CACHE[key] = env
+        while len(_ENV_CACHE) > _ENV_CACHE_SIZE:
+            _ENV_CACHE.popitem(last=False)[1].close()
+    _ENV_CACHE.move_to_end(key)
+    return env
+
+
+def reset_options(spec: RunSpec, config: Any) -> tuple[dict[str, Any], dict[str, float]]:
+    """The env reset options realising the spec's seed draw, and the drawn values.
+
+    Args:
+        spec: the run.
+        config: the env's EnvConfig (nominal values).
+
+    Returns:
+        (options for ``env.reset``, JSON-ready drawn parameters).
+    """
+    draw = spec.randomisation.draw(spec.seed)
+    scene = config.scene
+    path = scene.human.path
+    path = dataclasses.replace(
+        path,
+        speed=path.speed * draw.speed_factor,
+        vertical_speed=path.vertical_speed * draw.speed_factor,
+    )
+    nominal_mass = scene.box.mass if spec.scenario == "straps" else scene.closet.mass
+    mocap = dataclasses.replace(config.mocap, noise_std=draw.mocap_noise_std)
+    options: dict[str, Any] = {
+        "object_mass": nominal_mass * draw.mass_factor,
+        "path": path,
+        "mocap": mocap,
+    }
+    params = {
+        "speed": path.speed,
+        "vertical_speed": path.vertical_speed,
+        "speed_factor": draw.speed_factor,
+        "object_mass": options["object_mass"],
+        "mocap_noise_std": draw.mocap_noise_std,
+    }
+    if spec.scenario == "straps":
+        options["strap_slack"] = scene.box.strap_slack + draw.slack_extra
+        params["strap_slack"] = options["strap_slack"]
+    return options, params
+
+
+def make_policies(spec: RunSpec, agents: list[str], dt: float) -> dict[str, Any]:
+    """One fresh policy per agent: names for the built-ins, SB3Policy objects for sb3."""
+    kind, algo, path = parse_controller(spec.controller)
+    if kind != "sb3":
+        return {a: kind for a in agents}  # rollout builds these with make_policy
+    # cocarry-train's loader also picks up the sidecar files saved with the model
+    # (VecNormalize statistics, residual flag, algorithm); a plain SB3 zip loads as is.
+    from benchmarks.train import load_policy
+
+    policies = {}
+    for agent in agents:
+        policy = load_policy(path, dt, **({"algo": algo} if algo else {}))
+        policy.name = f"sb3:{Path(path).stem}"  # the name rollout puts in the log
+        policies[agent] = policy
+    return policies
+
+
+def simulate(spec: RunSpec) -> RunOutput:
+    """Run one episode; no files are written (safe on any worker).
+
+    Args:
+        spec: the run.
+
+    Returns:
+        The record (spec, drawn parameters, summary metrics, log metadata, timings) and the
+        episode log.
+    """
+    from benchmarks.report import summarize_run
+    from cocarry_env.rollout import rollout
+
+    t0 = time.perf_counter()
+    env = _env_for(spec)
+    t_build = time.perf_counter() - t0
+    options, params = reset_options(spec, env.config)
+    policies = make_policies(spec, list(env.possible_agents), env.dt)
+    t1 = time.perf_counter()
+    log = rollout(env, policies, seed=spec.seed, options=options, max_steps=spec.max_steps)
+    wall = time.perf_counter() - t1
+    sim_time = float(log.t[-1] - log.t[0])
+    record = {
+        "run_id": spec.run_id,
+        "spec": spec.to_dict(),
+        "params": params,
+        "agents": list(log.agents),
+        "summary": summarize_run(log),
+        "log": log.to_dict(),
+        "timing": {
+            "env_build_s": t_build,
+            "episode_wall_s": wall,  # reset (incl. settling) + rollout
+            "sim_time_s": sim_time,
+            "realtime_factor": sim_time / wall if wall > 0 else math.nan,
+        },
+        "host": os.uname().nodename if hasattr(os, "uname") else "",
+        "code": code_fingerprint(),
+    }
+    return RunOutput(record, log)
+
+
+# ---------------------------------------------------------------------------- storage
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` so readers see the old file or the whole new one.
+
+    A temporary file in the same directory (same filesystem, so ``os.replace`` is atomic)
+    is written, flushed to disk and renamed over ``path``.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """:func:`atomic_write_bytes` for UTF-8 text."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def json_clean(value: Any) -> Any:
+    """Recursively turn NaN/inf into None and numpy scalars into Python, for strict JSON."""
+    if isinstance(value, dict):
+        return {str(k): json_clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_clean(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def json_dumps(value: Any) -> str:
+    """Strict JSON (NaN written as null), indented."""
+    return json.dumps(json_clean(value), indent=2, allow_nan=False) + "\n"
+
+
+class RunStore:
+    """The per-run files under an output folder (layout in the module docstring).
+
+    Args:
+        out_dir: the output folder; created on the first write.
+    """
+
+    def __init__(self, out_dir: str | os.PathLike[str]) -> None:
+        self.out_dir = Path(out_dir)
+        self.runs_dir = self.out_dir / "runs"
+        self.logs_dir = self.out_dir / "logs"
+
+    def record_path(self, run_id: str) -> Path:
+        return self.runs_dir / f"{run_id}.json"
+
+    def log_path(self, run_id: str) -> Path:
+        return self.logs_dir / f"{run_id}.npz"
+
+    def load(self, spec: RunSpec) -> RunResult | None:
+        """The stored result of ``spec``, or None if it has not finished (or is unreadable)."""
+        path = self.record_path(spec.run_id)
+        try:
+            record = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return None
+        log_path = self.log_path(spec.run_id)
+        if json_clean(spec.to_dict()) != record.get("spec") or not log_path.exists():
+            return None
+        record["summary"] = {
+            k: (math.nan if v is None else float(v)) for k, v in record["summary"].items()
+        }
+        return RunResult(record, log_path)
+
+    def write(self, output: RunOutput) -> RunResult:
+        """Store a finished run: the log first, then the record that marks it done."""
+        run_id = output.record["run_id"]
+        log_path = self.log_path(run_id)
+        log_path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=log_path.parent, prefix=f".{run_id}.", suffix=".npz")
+        os.close(fd)
+        try:
+            output.log.save(tmp)
+            os.replace(tmp, log_path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        record = dict(output.record)
+        record["log_path"] = os.path.relpath(log_path, self.out_dir)
+        atomic_write_text(self.record_path(run_id), json_dumps(record))
+        return RunResult(record, log_path)
+
+
+def run_one(spec: RunSpec, out_dir: str | os.PathLike[str] = "results") -> RunResult:
+    """Simulate one run and store it under ``out_dir``.
+
+    Args:
+        spec: the run.
+        out_dir: the output folder (``runs/`` and ``logs/`` inside), ``results`` by default.
+
+    Returns:
+        The record (``.summary``: :func:`benchmarks.report.summarize_run`'s flat dict) and
+        the path of the saved EpisodeLog.
+    """
+    return RunStore(out_dir).write(simulate(spec))
