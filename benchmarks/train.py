@@ -34,8 +34,8 @@ Timesteps count robot steps: in shared mode one env step of a two-robot team is 
 
 Cost (measured on the development machine, one core, MOCA + Kairos): a full episode is
 26.75 s simulated (the paper's path) and takes about 10 s of wall time at 100 Hz (3.8 ms per
-env step, about 2.7x real time, plus 0.6 s of settling at every new object mass or strap
-slack); a policy step at 50 Hz costs about 7 ms. ``--short-path`` (9.15 s) and
+env step, about 2.7x real time, plus the settling, ``EnvConfig.settle_time`` simulated, at
+every new object mass or strap slack); a policy step at 50 Hz costs about 7 ms. ``--short-path`` (9.15 s) and
 ``--tiny-path`` (2.15 s, for tests) shorten episodes for CPU training.
 """
 
@@ -109,7 +109,8 @@ class TrainConfig:
         team: robot types.
         policy_hz: policy rate [Hz] (must divide the 1 kHz physics rate).
         path: ``"full"``, ``"short"`` or ``"tiny"`` (:func:`path_config`).
-        settle_time: settling at reset [s]; None keeps the env's default (2 s).
+        settle_time: settling at reset [s]; None keeps the env's default
+            (``EnvConfig.settle_time``).
         randomise: draw the bench's per-seed variation for every episode.
         normalize: VecNormalize observations and rewards.
         seed: seeds the model, the envs and the randomisation.
@@ -704,26 +705,67 @@ def train(config: TrainConfig, out_dir: str | os.PathLike[str], *,
 
     ref = (previous or {}).get("aci_episode_return")
     if ref is None and reference:
-        ref = aci_episode_return(config)
+        ref = _reference_or_none(config)
     segments = list((previous or {}).get("segments", [])) if resumed else []
     # Segments of the first run past the resume point were thrown away with that future.
     segments = [{**s, "end": min(s["end"], start)} for s in segments if s["start"] < start]
-    segment = {"start": start, "end": num_timesteps, "wall_s": round(wall, 3),
-               "steps_per_s": round((num_timesteps - start) / wall, 2) if wall > 0 else None,
-               "resumed_from": str(resume) if resume is not None else None,
-               "interrupted": interrupted, "time_limited": bool(limit and limit.hit)}
-    segments.append(segment)
+    segments.append({"start": start, "end": num_timesteps, "wall_s": round(wall, 3),
+                     "steps_per_s": round((num_timesteps - start) / wall, 2) if wall > 0 else None,
+                     "resumed_from": str(resume) if resume is not None else None,
+                     "interrupted": interrupted, "time_limited": bool(limit and limit.hit)})
+    config_path, curve = write_run_files(config, out, num_timesteps=num_timesteps,
+                                         segments=segments, aci_return=ref)
+    return TrainResult(out_dir=out, model_path=model_path, vecnormalize_path=vecnorm_path,
+                       config_path=config_path, curve_path=curve, num_timesteps=num_timesteps,
+                       start_timesteps=start, wall_s=wall, interrupted=interrupted,
+                       time_limited=bool(limit and limit.hit))
+
+
+def _reference_or_none(config: TrainConfig) -> float | None:
+    """ACI's reference return, or None (with a warning) if the episode fails.
+
+    The reference only draws a line on the learning curve: it must not cost a finished run
+    its config file and curve.
+    """
+    import warnings
+
+    try:
+        return aci_episode_return(config)
+    except Exception as exc:  # any failure: the trained model is already saved
+        warnings.warn(f"ACI's reference episode failed ({exc!r}); the learning curve has no "
+                      "reference line", stacklevel=2)
+        return None
+
+
+def write_run_files(config: TrainConfig, out_dir: str | os.PathLike[str], *, num_timesteps: int,
+                    segments: list[dict[str, Any]], aci_return: float | None) -> tuple[Path, Path]:
+    """Write ``train_config.json`` and ``learning_curve.png`` for a saved model.
+
+    Args:
+        config: the run.
+        out_dir: the folder holding ``model.zip`` (and ``vecnormalize.pkl``, ``episodes.csv``).
+        num_timesteps: the model's timestep count.
+        segments: one entry per training call: start, end, wall_s, steps_per_s, resumed_from,
+            interrupted, time_limited.
+        aci_return: ACI's reference episode return, or None.
+
+    Returns:
+        (config path, learning-curve path).
+    """
+    out = Path(out_dir)
+    model_path = out / MODEL_NAME
+    vecnorm_path = out / VECNORMALIZE_NAME if config.normalize else None
     controller = f"sb3:{config.algo}:{model_path}"
     doc = {
         "format": FORMAT,
         "config": config.to_dict(),
         "hyperparameters": config.hyperparameters(),
         "env_overrides": {k: repr(v) for k, v in config.env_overrides().items()},
-        "num_timesteps": num_timesteps,
+        "num_timesteps": int(num_timesteps),
         "segments": segments,
         "model": MODEL_NAME,
         "vecnormalize": VECNORMALIZE_NAME if config.normalize else None,
-        "aci_episode_return": ref,
+        "aci_episode_return": aci_return,
         "score": {
             "controller": controller,
             "command": f"cocarry-bench --controllers aci admittance {controller}",
@@ -737,11 +779,7 @@ def train(config: TrainConfig, out_dir: str | os.PathLike[str], *,
     config_path.write_text(json.dumps(doc, indent=2) + "\n")
     title = (f"{config.algo} {config.mode}{' residual' if config.residual else ''} on "
              f"{config.scenario} ({config.path} path, {config.policy_hz:g} Hz)")
-    curve = plot_learning_curve(out, reference=ref, title=title)
-    return TrainResult(out_dir=out, model_path=model_path, vecnormalize_path=vecnorm_path,
-                       config_path=config_path, curve_path=curve, num_timesteps=num_timesteps,
-                       start_timesteps=start, wall_s=wall, interrupted=interrupted,
-                       time_limited=bool(limit and limit.hit))
+    return config_path, plot_learning_curve(out, reference=aci_return, title=title)
 
 
 def _versions() -> dict[str, str]:
@@ -807,7 +845,7 @@ def parser() -> argparse.ArgumentParser:
     paths.add_argument("--tiny-path", dest="path", action="store_const", const="tiny",
                        help="same as --path tiny (the path of cocarry-bench --smoke)")
     p.add_argument("--settle-time", type=float, default=None,
-                   help="settling at reset [s] (default: the env's, 2 s)")
+                   help="settling at reset [s] (default: the env's EnvConfig.settle_time)")
     p.add_argument("--no-randomise", action="store_true",
                    help="train on the nominal scenario (default: every episode draws the "
                         "bench's pace, mass, slack and motion-capture noise variation)")
