@@ -195,6 +195,16 @@ class SB3Policy:
         self.dt = None if dt is None else check_dt(dt)
         self.base = ACIPolicy(self.dt, admittance, aci) if residual else None  # type: ignore[arg-type]
 
+    @property
+    def alpha(self) -> float:
+        """The residual's ACI alpha (NaN when the policy is not residual)."""
+        return self.base.alpha if self.base is not None else math.nan
+
+    @property
+    def v_adm(self) -> np.ndarray:
+        """The residual's ACI v_adm [m/s] (NaN when the policy is not residual)."""
+        return self.base.v_adm if self.base is not None else np.full(3, math.nan)
+
     @classmethod
     def load(
         cls,

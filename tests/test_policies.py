@@ -284,3 +284,19 @@ def test_controllers_import_neither_mujoco_nor_sb3():
     )
     res = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)
     assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_sb3_policy_exposes_the_residual_acis_signals():
+    from controllers.policies import SB3Policy
+
+    class Zero:
+        def predict(self, obs, deterministic=True):
+            return np.zeros(3), None
+
+    plain = SB3Policy(Zero())
+    assert np.isnan(plain.alpha) and np.isnan(plain.v_adm).all()
+    residual = SB3Policy(Zero(), residual=True, dt=0.01)
+    obs = np.zeros(16)
+    obs[0] = 45.0  # 45 N along x: v_adm grows toward 1 m/s
+    residual.act(obs)
+    assert residual.v_adm[0] > 0 and 0.0 <= residual.alpha <= 1.0
