@@ -30,7 +30,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from benchmarks.runs import RunResult, atomic_write_text, json_clean, json_dumps
+from benchmarks.runs import RunResult, atomic_write_text, json_clean, json_dumps, model_label
 from cocarry_env import metrics
 from cocarry_env.episode_log import EpisodeLog
 from cocarry_env.metrics import AXES, MeanSE
@@ -98,7 +98,7 @@ def summarize_run(log: EpisodeLog) -> dict[str, float]:
 def short_name(controller: str) -> str:
     """A controller's name for titles: ``sb3:<model file stem>`` for an SB3 model path."""
     if controller.startswith("sb3:"):
-        return "sb3:" + Path(controller.rsplit(":", 1)[-1]).stem
+        return "sb3:" + model_label(controller.rsplit(":", 1)[-1])
     return controller
 
 

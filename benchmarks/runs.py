@@ -190,7 +190,7 @@ class RunSpec:
         digest = hashlib.sha1(repr(self.to_dict()).encode()).hexdigest()[:10]
         ctrl = parse_controller(self.controller)[0]
         if ctrl == "sb3":
-            ctrl = "sb3-" + _safe(Path(parse_controller(self.controller)[2]).stem)
+            ctrl = "sb3-" + _safe(model_label(parse_controller(self.controller)[2]))
         parts = [self.scenario, ctrl, "-".join(self.team), f"s{self.seed}"]
         if self.strap_slack is not None:
             parts.append(f"slack{self.strap_slack:.3f}")
@@ -212,6 +212,17 @@ class RunSpec:
 
 def _safe(text: str) -> str:
     return "".join(c if c.isalnum() or c in "-." else "-" for c in text)
+
+
+def model_label(path: str | os.PathLike[str]) -> str:
+    """A short, distinct name for a saved model: its file stem, with its folder when the stem
+    is a generic one (cocarry-train saves ``OUT/model.zip``, so several runs share it)."""
+    p = Path(path)
+    stem = p.stem
+    return f"{p.parent.name}-{stem}" if stem in _GENERIC_STEMS and p.parent.name else stem
+
+
+_GENERIC_STEMS = ("model", "best_model", "final_model")
 
 
 def parse_controller(name: str) -> tuple[str, str | None, str | None]:
@@ -369,7 +380,7 @@ def make_policies(spec: RunSpec, agents: list[str], dt: float) -> dict[str, Any]
     policies = {}
     for agent in agents:
         policy = load_policy(path, dt, **({"algo": algo} if algo else {}))
-        policy.name = f"sb3:{Path(path).stem}"  # the name rollout puts in the log
+        policy.name = f"sb3:{model_label(path)}"  # the name rollout puts in the log
         policies[agent] = policy
     return policies
 

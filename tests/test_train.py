@@ -357,7 +357,9 @@ def test_cocarry_bench_scores_the_trained_models(trained, tmp_path):
     for controller, summary in scored.items():
         assert np.isfinite(summary["d_am_paper_mean/x"]), controller
     table = (out / "table.txt").read_text()
-    assert "straps/aci" in table and "straps/sb3:model" in table
+    assert "straps/aci" in table
+    for name, out_dir in trained.items():  # each model.zip is labelled by its folder: no clash
+        assert f"straps/sb3:{out_dir.name}-model" in table, name
     assert_png(out / "fig3_straps_sb3-model.png")
     assert_png(out / "fig4_straps.png")
 
