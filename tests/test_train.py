@@ -360,7 +360,7 @@ def test_cocarry_bench_scores_the_trained_models(trained, tmp_path):
     assert "straps/aci" in table
     for name, out_dir in trained.items():  # each model.zip is labelled by its folder: no clash
         assert f"straps/sb3:{out_dir.name}-model" in table, name
-    assert_png(out / "fig3_straps_sb3-model.png")
+        assert_png(out / f"fig3_straps_sb3-{out_dir.name}-model.png")
     assert_png(out / "fig4_straps.png")
 
 
