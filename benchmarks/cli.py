@@ -327,6 +327,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from benchmarks import speed
 
             return speed.main(argv[1:])
+        if argv and argv[0] == "faults":
+            from benchmarks import faults
+
+            return faults.main(argv[1:])
         return compare_main(argv)
     except CocarryError as exc:
         print(f"cocarry-bench: error: {exc}", file=sys.stderr)

@@ -272,6 +272,12 @@ class EnvConfig:
             stops swinging and the sensors are tared on the static load [s].
         drop_height: the object counts as dropped once it is this far below its start [m].
         end_hold: how long the episode goes on after the human's path has ended [s].
+        wrist_faults: a :class:`cocarry_env.sensors.WristFaults` (drift, spikes, filter ...)
+            replacing ``wrist_sensor``'s range and noise; None derives it from ``wrist_sensor``.
+        safety_limits: a :class:`cocarry_env.safety.SafetyLimits` table for the human-safety
+            monitor; None uses ISO/TS 15066 as commonly cited.
+        protective_stop: end the episode (``termination_reason = "protective_stop"``, robots
+            commanded to hold still) when the human's force breaks a safety limit.
     """
 
     scene: SceneConfig = field(default_factory=SceneConfig)
@@ -283,6 +289,9 @@ class EnvConfig:
     settle_time: float = 4.0
     drop_height: float = 0.3
     end_hold: float = 0.0
+    wrist_faults: object | None = None
+    safety_limits: object | None = None
+    protective_stop: bool = False
 
     def __post_init__(self) -> None:
         _positive("EnvConfig", "policy_hz", self.policy_hz)
@@ -300,6 +309,16 @@ class EnvConfig:
         _non_negative("EnvConfig", "settle_time", self.settle_time)
         _positive("EnvConfig", "drop_height", self.drop_height)
         _non_negative("EnvConfig", "end_hold", self.end_hold)
+        # Checked by type here, imported lazily: both modules import this one.
+        from cocarry_env.safety import SafetyLimits
+        from cocarry_env.sensors import WristFaults
+
+        if self.wrist_faults is not None and not isinstance(self.wrist_faults, WristFaults):
+            raise ConfigError(
+                f"EnvConfig.wrist_faults must be WristFaults or None, got {self.wrist_faults!r}")
+        if self.safety_limits is not None and not isinstance(self.safety_limits, SafetyLimits):
+            raise ConfigError(
+                f"EnvConfig.safety_limits must be SafetyLimits or None, got {self.safety_limits!r}")
 
     @property
     def substeps(self) -> int:

@@ -38,7 +38,9 @@ from cocarry_env.human import Human
 from cocarry_env.mocap import MotionCapture
 from cocarry_env.path import LABELS
 from cocarry_env.robot import RobotIO
+from cocarry_env.safety import HumanSafetyMonitor
 from cocarry_env.scene import build_scene, grasp, initial_state, render_image
+from cocarry_env.sensors import WristFaults, WristSensor
 from controllers.admittance import AdmittanceFilter
 from controllers.observation import OBS_SIZE, OBS_SLICES
 from controllers.policies import V_D_LIMIT, ACIPolicy, Policy
@@ -68,6 +70,7 @@ _SETTLE_DAMPING = (40.0, 8.0)  # extra object damping while settling [N s/m], [N
 
 # Parameters that reset(options=...) may override without recompiling.
 RESET_OPTIONS = ("object_mass", "strap_slack", "mocap", "path", "wrist_noise_std")
+TERMINATION_REASONS = ("object_dropped", "physics_diverged", "protective_stop")
 
 
 def make_controller(io: RobotIO):
@@ -138,6 +141,12 @@ class CoCarryEnv(ParallelEnv):
         self._f_human = np.zeros(3)
         self._f_regions = np.zeros(len(self.layout.effectors))
         self._adm = [AdmittanceFilter() for _ in range(n)]
+        self._wrist_faults = self._nominal_faults = (
+            self.config.wrist_faults or WristFaults.from_sensor_config(self.config.wrist_sensor))
+        self._wrist = [WristSensor(self._wrist_faults) for _ in range(n)]
+        self.safety = HumanSafetyMonitor(self.human.region_names, self.config.safety_limits,
+                                         protective_stop=self.config.protective_stop)
+        self._f_regions_total = np.zeros(len(self.layout.effectors))
         self._obs_low, self._obs_high = self._obs_bounds()
         self._obs_spaces = {
             a: spaces.Box(self._obs_low, self._obs_high, dtype=np.float64) for a in self.possible_agents
@@ -209,6 +218,9 @@ class CoCarryEnv(ParallelEnv):
             self._adm[i].reset()
         self._read_human()
         self.mocap.reset(self.np_random, t0=0.0, v0=self._v_h)
+        for sensor in self._wrist:
+            sensor.reset(self.np_random)
+        self.safety.reset()
         for i, io in enumerate(self.robots):
             self._offset0[i] = io.state.p_world_ee - self._p_h
         self._obj_p0 = self.data.xpos[self._obj_body].copy()
@@ -251,10 +263,12 @@ class CoCarryEnv(ParallelEnv):
         if "path" in options:
             self.human.path = type(self.human.path)(options["path"])
             self._episode_len = self.human.path.duration + self.config.end_hold
-        noise = float(options.get("wrist_noise_std", self.config.wrist_sensor.noise_std))
+        noise = float(options.get("wrist_noise_std", self._nominal_faults.noise_std))
         if not (math.isfinite(noise) and noise >= 0):
             raise ConfigError(f"reset option wrist_noise_std must be >= 0 [N], got {noise!r}")
-        self._wrist_noise = noise
+        if noise != self._wrist_faults.noise_std:
+            self._wrist_faults = replace(self._nominal_faults, noise_std=noise)
+            self._wrist = [WristSensor(self._wrist_faults) for _ in self.robots]
         self._params = {"object_mass": mass, "strap_slack": slack}
 
     def _restore_settled_state(self) -> None:
@@ -342,6 +356,9 @@ class CoCarryEnv(ParallelEnv):
             self._count_limits()
             if self.data.xpos[self._obj_body, 2] < self._obj_z0 - cfg.drop_height:
                 reason = "object_dropped"
+            elif self.safety.update(self.time, self._f_regions_total).stop_requested:
+                reason = "protective_stop"
+                self._v_d[:] = 0.0  # robots commanded to hold still
         terminated = reason is not None
         truncated = (not terminated) and self.time >= self._episode_len - 1e-9
         obs = self._observations()
@@ -351,7 +368,7 @@ class CoCarryEnv(ParallelEnv):
         for i, agent in enumerate(self.agents):
             r_align = -cfg.reward.alignment_weight * float(align[i])
             r_force = -cfg.reward.force_weight * f_h
-            rewards[agent] = r_align + r_force if not terminated or reason == "object_dropped" else 0.0
+            rewards[agent] = r_align + r_force if reason != "physics_diverged" else 0.0
             infos[agent] = self._info(i, {"reward_alignment": r_align, "reward_force": r_force,
                                           "termination_reason": reason})
         terms = {a: terminated for a in self.agents}
@@ -418,6 +435,8 @@ class CoCarryEnv(ParallelEnv):
         forces = self.human.interaction_forces(d)
         np.sum(forces, axis=0, out=self._f_human)
         self._f_regions[:] = np.linalg.norm(forces, axis=1)
+        # What each body region bears in all: the effort plus the static load it holds.
+        self._f_regions_total[:] = np.linalg.norm(forces + self.human.hold, axis=1)
 
     def _true_v_h(self) -> np.ndarray:
         return self.human.mean_attachment_velocity(self.data, self._v_h)
@@ -427,13 +446,10 @@ class CoCarryEnv(ParallelEnv):
         self._read_human()
         v_h_rep = self.mocap.reported_velocity
         age = self.mocap.age
-        rng = self._sensor_range = self.config.wrist_sensor.force_range
         for i, io in enumerate(self.robots):
             state = io.read_state(d)
             f = io.wrist_force(d, self._f_ee[i])
-            if self._wrist_noise > 0:
-                f += self.np_random.normal(0.0, self._wrist_noise, 3)
-            np.clip(f, -np.asarray(rng), np.asarray(rng), out=f)
+            self._wrist[i].measure(f, self.dt, out=f)  # saturation, noise, drift, spikes
             self._adm[i].update(f, self.dt)
             o = self._obs[i]
             o[OBS_SLICES["f_ee_world"]] = f
@@ -485,6 +501,12 @@ class CoCarryEnv(ParallelEnv):
             "obs_clipped": int(self._obs_clipped[i]),
             "torque_saturated_ticks": int(self._ctrl_saturated[i]),
             "limit_violations": dict(zip(_LIMIT_KINDS, self._limit_counts[i].tolist(), strict=True)),
+            "f_human_regions_total": self._f_regions_total.copy(),
+            "safety_peaks": self.safety.peaks,
+            "safety_events": len(self.safety.events),
+            "wrist_saturated_samples": self._wrist[i].saturated_samples,
+            "wrist_spikes": self._wrist[i].spikes,
+            "wrist_drift": self._wrist[i].drift_magnitude,
         }
         info.update(extra)
         return info
