@@ -481,14 +481,13 @@ class CoCarryEnv(ParallelEnv):
             counts[3] += bool(np.linalg.norm(state.twist_ee_world[:3]) > _EE_SPEED_LIMIT)
 
     def _observations(self) -> dict[str, np.ndarray]:
-        return {a: self._obs[i].copy() for i, a in enumerate(self.possible_agents) if a in self.agents
-                or not self.agents}
+        return {a: self._obs[i].copy() for i, a in enumerate(self.possible_agents) if a in self.agents}
 
     def _info(self, i: int, extra: dict[str, Any]) -> dict[str, Any]:
         label = self.human.path.label(self.time)
         info = {
             "time": self.time,
-            "v_adm": self._adm[i].v_adm.copy() if hasattr(self._adm[i], "v_adm") else None,
+            "v_adm": self._adm[i].v_adm.copy(),  # Eq. 1 on this wrist force, whatever the policy
             "f_ee": self._f_ee[i].copy(),
             "f_human": self._f_human.copy(),
             "f_human_regions": self._f_regions.copy(),
@@ -537,11 +536,6 @@ class CoCarryEnv(ParallelEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
-
-    def with_config(self, **changes: Any) -> CoCarryEnv:
-        """A new env with some EnvConfig fields replaced."""
-        return CoCarryEnv(replace(self.config, **changes), render_mode=self.render_mode,
-                          render_size=self.render_size)
 
 
 __all__ = ["CoCarryEnv", "default_policies", "make_controller", "render_image", "RESET_OPTIONS"]
