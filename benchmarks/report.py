@@ -206,6 +206,7 @@ def key_metrics(agents: Sequence[str]) -> list[Metric]:
     rows += [
         Metric("|f_human| mean [N]", "f_human_mean", ".1f"),
         Metric("|f_human| peak [N]", "f_human_peak", ".1f"),
+        Metric("object on the floor [s]", "floor_contact_time", ".2f"),
         Metric("success rate [-]", "success", ".2f"),
     ]
     return rows
@@ -217,6 +218,7 @@ SWEEP_METRICS: tuple[Metric, ...] = (
     Metric("D^z down-up [m]", "d_am_paper_mean/z", ".3f"),
     Metric("|f_human| mean [N]", "f_human_mean", ".1f"),
     Metric("|f_human| peak [N]", "f_human_peak", ".1f"),
+    Metric("on floor [s]", "floor_contact_time", ".2f"),
     Metric("success rate [-]", "success", ".2f"),
 )
 """The sweep table's columns; D_AM averaged over the robots."""

@@ -501,6 +501,8 @@ class CoCarryEnv(ParallelEnv):
             "torque_saturated_ticks": int(self._ctrl_saturated[i]),
             "limit_violations": dict(zip(_LIMIT_KINDS, self._limit_counts[i].tolist(), strict=True)),
             "f_human_regions_total": self._f_regions_total.copy(),
+            # Only the object collides (with the floor), so any contact is the object landing.
+            "object_on_floor": bool(self.data.ncon > 0),
             "safety_peaks": self.safety.peaks,
             "safety_events": len(self.safety.events),
             "wrist_saturated_samples": self._wrist[i].saturated_samples,

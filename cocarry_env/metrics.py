@@ -343,7 +343,20 @@ def summarize(
     out["dropped"] = float(log.dropped)
     out["truncated"] = float(log.truncated)
     out["episode_time"] = episode_time(log)
+    out["floor_contact_time"] = floor_contact_time(log)
     return out
+
+
+def floor_contact_time(log: EpisodeLog) -> float:
+    """Time the object touched the floor [s] (NaN if the log does not record it).
+
+    Read from ``log.extras["object_on_floor"]`` (one flag per sample, recorded by
+    :func:`cocarry_env.rollout.rollout`); each flagged sample counts for ``log.dt``.
+    """
+    flags = log.extras.get("object_on_floor")
+    if flags is None:
+        return math.nan
+    return float(np.count_nonzero(flags) * log.dt)
 
 
 def aggregate(summaries: Sequence[Mapping[str, float]]) -> dict[str, MeanSE]:

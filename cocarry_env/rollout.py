@@ -63,7 +63,7 @@ def rollout(env: CoCarryEnv, policies: Mapping[str, Policy | str] | None = None,
     agents = env.possible_agents
     rec: dict[str, list] = {k: [] for k in (
         "t", "p_ee", "v_ee", "v_d", "v_adm", "alpha", "f_ee", "p_h", "v_h", "v_h_true",
-        "f_human", "f_regions", "label", "p_obj")}
+        "f_human", "f_regions", "label", "p_obj", "on_floor")}
     v_d = {a: np.zeros(3) for a in agents}
 
     def record(obs, infos) -> None:
@@ -84,6 +84,7 @@ def rollout(env: CoCarryEnv, policies: Mapping[str, Policy | str] | None = None,
         rec["f_regions"].append(first["f_human_regions"])
         rec["label"].append(first["label_index"])
         rec["p_obj"].append(env.object_position())
+        rec["on_floor"].append(first["object_on_floor"])
 
     record(obs, infos)
     reason, truncated, steps = None, False, 0
@@ -108,4 +109,5 @@ def rollout(env: CoCarryEnv, policies: Mapping[str, Policy | str] | None = None,
         region_names=tuple(env.human.region_names), label=arr["label"].astype(int),
         p_obj=arr["p_obj"], p_obj_goal=env.object_goal(), dropped=reason == "object_dropped",
         termination_reason=reason, truncated=bool(truncated),
+        extras={"object_on_floor": arr["on_floor"].astype(bool)},
     )

@@ -181,6 +181,7 @@ def test_full_episode_with_aci_carries_the_object_along_the_path(scenario):
     moved = log.p_obj[-1] - log.p_obj[0]
     np.testing.assert_allclose(moved, env.human.path.end_offset, atol=0.12)
     assert np.isfinite(log.alpha).all()
+    assert not log.extras["object_on_floor"].any()  # carried clear of the floor throughout
     # Every signal is logged per step, not a view of the last value.
     for series in (log.v_adm[:, 0, 0], log.alpha[:, 0], log.f_ee[:, 0, 0], log.v_h[:, 0]):
         assert np.ptp(series) > 0

@@ -339,6 +339,7 @@ def test_summarize_has_stable_keys_and_consistent_values():
         "dropped",
         "truncated",
         "episode_time",
+        "floor_contact_time",
     }
     assert set(s) == expected
     assert all(type(v) is float for v in s.values())
@@ -387,3 +388,16 @@ def test_aggregate_of_summaries_across_seeds():
     assert agg["success"] == (0.5, 0.5, 2)
     # the second episode never moved backwards, so its D_AM is NaN and left out
     assert agg["d_am_paper/moca_0/x"].n == 1
+
+
+def test_floor_contact_time_counts_flagged_samples():
+    import dataclasses
+
+    from cocarry_env.metrics import floor_contact_time
+
+    log = make_log(np.arange(20) * 0.01, dt=0.01)
+    assert np.isnan(floor_contact_time(dataclasses.replace(log, extras={})))
+    flags = np.zeros(log.t.shape[0], dtype=bool)
+    flags[3:8] = True
+    assert floor_contact_time(dataclasses.replace(log, extras={"object_on_floor": flags})) == \
+        pytest.approx(5 * log.dt)
