@@ -153,6 +153,7 @@ class HumanConfig:
             "hand_damping", "shoulder_mass", "shoulder_stiffness", "shoulder_damping", "max_force",
         ):
             _positive("HumanConfig", name, getattr(self, name))
+        _check_type("HumanConfig", "path", self.path, PathConfig)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -178,8 +179,9 @@ class SceneConfig:
             raise UnknownNameError(
                 f"SceneConfig.scenario {self.scenario!r} is unknown; valid: {', '.join(SCENARIOS)}"
             )
-        if isinstance(self.team, str):
-            object.__setattr__(self, "team", parse_team(self.team))
+        object.__setattr__(self, "team", parse_team(self.team))
+        for name, kind in (("closet", ClosetConfig), ("box", BoxConfig), ("human", HumanConfig)):
+            _check_type("SceneConfig", name, getattr(self, name), kind)
         if len(self.team) == 0:
             raise ConfigError("SceneConfig.team is empty; give 1 to 4 robots, e.g. ('moca', 'kairos')")
         if len(self.team) > MAX_TEAM_SIZE:
@@ -196,7 +198,7 @@ class SceneConfig:
         # The object must not reach the floor when the human goes down (5 cm margin).
         down = self.human.path.down
         bottom = self.closet.clearance if self.scenario == "closet" else self.box.bottom_height
-        if bottom < down + 0.05:
+        if bottom < down + 0.05 - 1e-9:
             part = "closet.clearance" if self.scenario == "closet" else (
                 "box (anchor_height - strap_drop - strap_slack - size[2])")
             raise ConfigError(
@@ -215,7 +217,15 @@ def parse_team(team: str | tuple[str, ...] | list[str]) -> tuple[str, ...]:
     """Turn ``"moca,kairos"`` or a sequence into a tuple of robot types (checked later)."""
     if isinstance(team, str):
         return tuple(t.strip() for t in team.split(",") if t.strip())
+    if not isinstance(team, (tuple, list)) or not all(isinstance(t, str) for t in team):
+        raise ConfigError(
+            f"team must be a string like 'moca,kairos' or a sequence of robot types, got {team!r}")
     return tuple(team)
+
+
+def _check_type(owner: str, name: str, value: object, kind: type) -> None:
+    if not isinstance(value, kind):
+        raise ConfigError(f"{owner}.{name} must be a {kind.__name__}, got {type(value).__name__}")
 
 
 ACTION_MODES: tuple[str, ...] = ("twist", "joint")
@@ -294,6 +304,9 @@ class EnvConfig:
     protective_stop: bool = False
 
     def __post_init__(self) -> None:
+        for name, kind in (("scene", SceneConfig), ("mocap", MocapConfig),
+                           ("wrist_sensor", WristSensorConfig), ("reward", RewardConfig)):
+            _check_type("EnvConfig", name, getattr(self, name), kind)
         _positive("EnvConfig", "policy_hz", self.policy_hz)
         physics_hz = 1.0 / self.scene.timestep
         ratio = physics_hz / self.policy_hz

@@ -35,8 +35,8 @@ from pettingzoo import ParallelEnv
 from cocarry_env.config import EnvConfig
 from cocarry_env.errors import ActionError, ConfigError, SimulationError
 from cocarry_env.human import Human
-from cocarry_env.mocap import MotionCapture
-from cocarry_env.path import LABELS
+from cocarry_env.mocap import MocapConfig, MotionCapture
+from cocarry_env.path import LABELS, HumanPath, PathConfig
 from cocarry_env.robot import RobotIO
 from cocarry_env.safety import HumanSafetyMonitor
 from cocarry_env.scene import build_scene, grasp, initial_state, render_image
@@ -65,12 +65,27 @@ _DIVERGENCE_WARNINGS = (
 )
 _LIMIT_KINDS = ("joint_position", "joint_velocity", "actuator_force", "ee_speed")
 _EE_SPEED_LIMIT = 1.7  # [m/s] Franka's Cartesian velocity limit, applied to every robot
+_SETTLED_CACHE_SIZE = 32  # settled states kept per env (about 4 KiB each)
 _DIVERGENCE_INDEX = np.array([int(w) for w in _DIVERGENCE_WARNINGS])
 _SETTLE_DAMPING = (40.0, 8.0)  # extra object damping while settling [N s/m], [N m s/rad]
 
 # Parameters that reset(options=...) may override without recompiling.
 RESET_OPTIONS = ("object_mass", "strap_slack", "mocap", "path", "wrist_noise_std")
 TERMINATION_REASONS = ("object_dropped", "physics_diverged", "protective_stop")
+
+
+def _option_number(options: dict[str, Any], name: str, default: float, unit: str,
+                   positive: bool = False) -> float:
+    """A finite number from the reset options (>= 0, or > 0), else a ConfigError."""
+    value = options.get(name, default)
+    try:
+        x = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ConfigError(f"reset option {name} must be a number {unit}, got {value!r}") from None
+    if not math.isfinite(x) or x < 0 or (positive and x == 0):
+        raise ConfigError(f"reset option {name} must be finite and {'>' if positive else '>='} 0 "
+                          f"{unit}, got {value!r}")
+    return x
 
 
 def make_controller(io: RobotIO):
@@ -201,7 +216,9 @@ class CoCarryEnv(ParallelEnv):
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
         if seed is not None:
-            self.np_random, _ = seeding.np_random(seed)
+            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+                raise ConfigError(f"seed must be a non-negative integer or None, got {seed!r}")
+            self.np_random, _ = seeding.np_random(int(seed))
         self._apply_options(options or {})
         self._restore_settled_state()
         self.agents = list(self.possible_agents)
@@ -230,6 +247,9 @@ class CoCarryEnv(ParallelEnv):
         return self._observations(), {a: self._info(i, {}) for i, a in enumerate(self.agents)}
 
     def _apply_options(self, options: dict[str, Any]) -> None:
+        """Apply this reset's overrides; every option not given returns to its nominal value."""
+        if not isinstance(options, dict):
+            raise ConfigError(f"reset options must be a dict, got {type(options).__name__}")
         unknown = set(options) - set(RESET_OPTIONS)
         if unknown:
             # Ignored with a warning, not an error: generic tools (PettingZoo's API test) pass
@@ -239,33 +259,37 @@ class CoCarryEnv(ParallelEnv):
                 stacklevel=3,
             )
         m, nom = self.model, self._nominal
-        mass = float(options.get("object_mass", nom["object_mass"]))
-        if not (math.isfinite(mass) and mass > 0):
-            raise ConfigError(f"reset option object_mass must be > 0 [kg], got {mass!r}")
-        m.body_mass[self._obj_body] = mass
-        m.body_inertia[self._obj_body] = nom["object_inertia"] * (mass / nom["object_mass"])
-        slack = float(options.get("strap_slack", self.config.scene.box.strap_slack))
-        if not (math.isfinite(slack) and slack >= 0):
-            raise ConfigError(f"reset option strap_slack must be >= 0 [m], got {slack!r}")
+        # None (or absent) means the nominal value, for every option.
+        options = {k: v for k, v in options.items() if v is not None}
+        path_cfg = options.get("path", self.config.scene.human.path)
+        if not isinstance(path_cfg, PathConfig):
+            raise ConfigError(f"reset option path must be a PathConfig, got {type(path_cfg).__name__}")
+        mocap_cfg = options.get("mocap", self.config.mocap)
+        if not isinstance(mocap_cfg, MocapConfig):
+            raise ConfigError(f"reset option mocap must be a MocapConfig, got {type(mocap_cfg).__name__}")
+        mass = _option_number(options, "object_mass", nom["object_mass"], "[kg]", positive=True)
+        slack = _option_number(options, "strap_slack", self.config.scene.box.strap_slack, "[m]")
+        noise = _option_number(options, "wrist_noise_std", self._nominal_faults.noise_std, "[N]")
         if m.ntendon:
-            # The same floor-clearance rule as SceneConfig, for the slack given here.
-            scene = self.config.scene
-            room = scene.box.bottom_height + scene.box.strap_slack - (self.human.path.config.down + 0.05)
-            if slack > room + 1e-12:
+            # The same floor-clearance rule as SceneConfig, for this reset's slack and path.
+            box = self.config.scene.box
+            room = box.bottom_height + box.strap_slack - (path_cfg.down + 0.05)
+            if slack > room + 1e-9:
                 raise ConfigError(
                     f"reset option strap_slack = {slack!r} m would leave the box no room for the "
-                    f"human's down move; it must be <= {room:.3f} m"
+                    f"human's {path_cfg.down:g} m down move; it must be <= {room:.3f} m"
                 )
-            base = nom["tendon_range"][:, 1] - self.config.scene.box.strap_slack
-            m.tendon_range[:, 1] = base + slack
-        if "mocap" in options:
-            self.mocap = MotionCapture(options["mocap"], physics_dt=self.physics_dt)
-        if "path" in options:
-            self.human.path = type(self.human.path)(options["path"])
+            m.tendon_range[:, 1] = nom["tendon_range"][:, 1] - box.strap_slack + slack
+        m.body_mass[self._obj_body] = mass
+        m.body_inertia[self._obj_body] = nom["object_inertia"] * (mass / nom["object_mass"])
+        # Derived constants (body_invweight0 ...) follow the mass; stale ones destabilised
+        # settles at large mass changes.
+        mujoco.mj_setConst(m, self.data)
+        if mocap_cfg is not self.mocap.config:
+            self.mocap = MotionCapture(mocap_cfg, physics_dt=self.physics_dt)
+        if path_cfg is not self.human.path.config:
+            self.human.path = HumanPath(path_cfg)
             self._episode_len = self.human.path.duration + self.config.end_hold
-        noise = float(options.get("wrist_noise_std", self._nominal_faults.noise_std))
-        if not (math.isfinite(noise) and noise >= 0):
-            raise ConfigError(f"reset option wrist_noise_std must be >= 0 [N], got {noise!r}")
         if noise != self._wrist_faults.noise_std:
             self._wrist_faults = replace(self._nominal_faults, noise_std=noise)
             self._wrist = [WristSensor(self._wrist_faults) for _ in self.robots]
@@ -282,6 +306,8 @@ class CoCarryEnv(ParallelEnv):
             mujoco.mj_getState(self.model, self.data, state, spec)
             tares = np.array([io.f_tare_world for io in self.robots])
             self._settled[key] = (state, tares, self.human.hold.copy(), self._x_d.copy(), self._R_d.copy())
+            while len(self._settled) > _SETTLED_CACHE_SIZE:  # bounded: randomised masses add keys
+                self._settled.pop(next(iter(self._settled)))
             cached = self._settled[key]
         state, tares, hold, x_d, R_d = cached
         mujoco.mj_setState(self.model, self.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
@@ -310,6 +336,7 @@ class CoCarryEnv(ParallelEnv):
         m.dof_damping[self._obj_dof][:3] += _SETTLE_DAMPING[0]
         m.dof_damping[self._obj_dof][3:] += _SETTLE_DAMPING[1]
         n_settle = int(round(self.config.settle_time / self.physics_dt))
+        warnings_before = d.warning.number[_DIVERGENCE_INDEX].copy()
         try:
             for _ in range(n_settle):
                 self.human.settle_substep(d, self.physics_dt)
@@ -317,8 +344,11 @@ class CoCarryEnv(ParallelEnv):
                 mujoco.mj_step(m, d)
         finally:
             m.dof_damping[:] = self._nominal["dof_damping"]
-        if not np.isfinite(d.qpos).all():
-            raise SimulationError("the scene diverged while settling; check masses and strap lengths")
+        if (d.warning.number[_DIVERGENCE_INDEX] != warnings_before).any() or not np.isfinite(d.qpos).all():
+            raise SimulationError(
+                f"the scene diverged while settling (object mass {m.body_mass[self._obj_body]:g} kg); "
+                "check masses and strap lengths"
+            )
         mujoco.mj_forward(m, d)
         for io in self.robots:
             io.tare(d)
@@ -387,7 +417,15 @@ class CoCarryEnv(ParallelEnv):
             if agent not in actions:
                 raise ActionError(f"action for agent {agent!r} is missing; every live agent needs one")
             space = self._act_spaces[agent]
-            a = np.asarray(actions[agent], dtype=float)
+            raw = np.asarray(actions[agent])
+            if raw.dtype.kind not in "biuf":  # complex, strings, objects: no velocity
+                raise ActionError(f"action for {agent!r} must be real numbers of shape {space.shape}, "
+                                  f"got dtype {raw.dtype}")
+            try:
+                a = raw.astype(float)
+            except (TypeError, ValueError, OverflowError):
+                raise ActionError(
+                    f"action for {agent!r} must be real numbers of shape {space.shape}") from None
             if a.shape != space.shape:
                 raise ActionError(f"action for {agent!r} has shape {a.shape}, expected {space.shape}")
             if not np.isfinite(a).all():

@@ -207,6 +207,8 @@ class HumanPath:
         def move(label: int, distance: float, speed: float) -> None:
             nonlocal t, p
             duration = MIN_JERK_PEAK * distance / speed  # peak of the min-jerk profile = speed
+            if t + duration <= t:  # a move too short to register in time (sub-nanometre): none
+                return
             end = tuple(pi + distance * di for pi, di in zip(p, _DIRECTION[label], strict=True))
             segs.append(PathSegment(name=LABELS[label], label=label,
                                     sub_movement=SUB_MOVEMENTS[_SUB_INDEX[label]],

@@ -8,7 +8,7 @@ import numpy as np
 
 from cocarry_env.env import CoCarryEnv
 from cocarry_env.episode_log import EpisodeLog
-from cocarry_env.errors import UnknownNameError
+from cocarry_env.errors import ConfigError, UnknownNameError
 from controllers.observation import OBS_SLICES
 from controllers.policies import Policy, make_policy
 
@@ -35,7 +35,14 @@ def resolve_policies(env: CoCarryEnv, policies: Mapping[str, Policy | str] | Non
     resolved = {}
     for agent in env.possible_agents:
         p = policies.get(agent, default)
-        resolved[agent] = make_policy(p, env.dt) if isinstance(p, str) else p
+        if isinstance(p, str):
+            p = make_policy(p, env.dt)
+        elif not (callable(getattr(p, "act", None)) and callable(getattr(p, "reset", None))):
+            raise ConfigError(
+                f"policy for {agent!r} must be a name ('aci', 'admittance') or have reset() and "
+                f"act(obs), got {p!r}"
+            )
+        resolved[agent] = p
     return resolved
 
 
