@@ -262,12 +262,9 @@ TINY = [*TINY_RAY, "--workers", "1"]  # in-process, so monkeypatched counters se
 
 @pytest.fixture(scope="module")
 def env_works():
-    try:
-        from cocarry_env.registry import make
+    from cocarry_env.registry import make
 
-        make("straps").close()
-    except Exception as exc:  # the env is being written concurrently; say why clearly
-        pytest.skip(f"cocarry_env.make('straps') does not work yet: {exc!r}")
+    make("straps").close()  # a broken env fails these tests, it does not skip them
 
 
 def count_simulate(monkeypatch) -> list[str]:
