@@ -31,8 +31,25 @@ def golden_log(scenario: str, policy: str):
     return rollout(env, {a: policy for a in env.possible_agents}, seed=7)
 
 
+VERSIONS_FILE = DATA / "golden_versions.json"
+
+
+def library_versions() -> dict[str, str]:
+    """The numerical libraries whose versions decide the last digits of an episode."""
+    import mujoco
+    import numpy
+    import pinocchio
+    import proxsuite
+
+    return {"mujoco": mujoco.__version__, "numpy": numpy.__version__,
+            "pinocchio": pinocchio.__version__, "proxsuite": proxsuite.__version__}
+
+
 if __name__ == "__main__":
+    import json
+
     DATA.mkdir(exist_ok=True)
+    VERSIONS_FILE.write_text(json.dumps(library_versions(), indent=2) + "\n")
     for name, (scenario, policy) in CASES.items():
         path = golden_log(scenario, policy).save(DATA / f"golden_{name}.npz")
         print("wrote", path)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from make_golden import CASES, DATA, golden_log
+from make_golden import CASES, DATA, VERSIONS_FILE, golden_log, library_versions
 
 from cocarry_env.episode_log import EpisodeLog
 
@@ -14,6 +14,12 @@ FIELDS = ("t", "p_ee", "v_ee", "v_d", "v_adm", "alpha", "f_ee", "p_h", "v_h", "v
 
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_episode_matches_the_golden_log(name):
+    import json
+
+    recorded = json.loads(VERSIONS_FILE.read_text())
+    if recorded != library_versions():  # other libraries round differently: not our change
+        pytest.skip(f"golden logs were made with {recorded}, this is {library_versions()}; "
+                    "regenerate them with python tests/make_golden.py")
     stored = EpisodeLog.load(DATA / f"golden_{name}.npz")
     fresh = golden_log(*CASES[name])
     assert fresh.agents == stored.agents and fresh.termination_reason == stored.termination_reason
