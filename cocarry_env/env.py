@@ -162,17 +162,18 @@ class CoCarryEnv(ParallelEnv):
         self.safety = HumanSafetyMonitor(self.human.region_names, self.config.safety_limits,
                                          protective_stop=self.config.protective_stop)
         self._f_regions_total = np.zeros(len(self.layout.effectors))
+        self._act_idx = [np.concatenate([io.ctrl_base_idx, io.ctrl_arm_idx]) for io in self.robots]
         self._obs_low, self._obs_high = self._obs_bounds()
         self._obs_spaces = {
             a: spaces.Box(self._obs_low, self._obs_high, dtype=np.float64) for a in self.possible_agents
         }
         self._act_spaces = {a: self._action_space_for(i) for i, a in enumerate(self.possible_agents)}
         self._warnings = np.zeros(len(_DIVERGENCE_WARNINGS), dtype=int)
-        self._settled: dict[tuple, bytes | np.ndarray] = {}
+        # physics parameters -> (MuJoCo state, wrist tares, human hold, x_d, R_d) once settled
+        self._settled: dict[tuple, tuple[np.ndarray, ...]] = {}
         self._renderer: mujoco.Renderer | None = None
         self.np_random, _ = seeding.np_random(None)
         self.time = 0.0
-        self._step_count = 0
         self._episode_len = self.human.path.duration + self.config.end_hold
         self._params: dict[str, Any] = {}
         self._clipped = np.zeros(n, dtype=int)
@@ -182,7 +183,6 @@ class CoCarryEnv(ParallelEnv):
         # limits, actuators at their force limit, end effector above Franka's Cartesian 1.7 m/s.
         self._limit_counts = np.zeros((n, 4), dtype=int)
         self._sat_seen = np.zeros(n, dtype=int)
-        self._act_idx = [np.concatenate([io.ctrl_base_idx, io.ctrl_arm_idx]) for io in self.robots]
 
     # ------------------------------------------------------------------ spaces
     def _obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -197,9 +197,7 @@ class CoCarryEnv(ParallelEnv):
     def _action_space_for(self, i: int) -> spaces.Box:
         if self.config.action_mode == "twist":
             return spaces.Box(-V_D_LIMIT, V_D_LIMIT, shape=(3,), dtype=np.float64)
-        io = self.robots[i]
-        idx = np.concatenate([io.ctrl_base_idx, io.ctrl_arm_idx])
-        rng = self.model.actuator_ctrlrange[idx]
+        rng = self.model.actuator_ctrlrange[self._act_idx[i]]
         return spaces.Box(rng[:, 0].copy(), rng[:, 1].copy(), dtype=np.float64)
 
     def observation_space(self, agent: str) -> spaces.Box:
@@ -223,7 +221,6 @@ class CoCarryEnv(ParallelEnv):
         self._restore_settled_state()
         self.agents = list(self.possible_agents)
         self.time = 0.0
-        self._step_count = 0
         self._clipped[:] = 0
         self._obs_clipped[:] = 0
         self._ctrl_saturated[:] = 0
@@ -380,7 +377,6 @@ class CoCarryEnv(ParallelEnv):
         # MuJoCo's warning counters are cumulative, so one check per policy step catches any
         # divergence within it (MuJoCo has then reset the state: the episode ends here).
         reason = self._divergence()
-        self._step_count += 1
         if reason is None:
             self._write_observations()
             self._count_limits()

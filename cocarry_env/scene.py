@@ -153,10 +153,10 @@ def _add_effector(torso: mujoco.MjsBody, spec: mujoco.MjSpec, name: str, pos: np
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
 
 
-def _human_spec(cfg: SceneConfig, effector_world: dict[str, np.ndarray], torso0: np.ndarray
-                ) -> mujoco.MjSpec:
+def _human_spec(cfg: SceneConfig, spec: mujoco.MjSpec, effector_world: dict[str, np.ndarray],
+                torso0: np.ndarray) -> mujoco.MjSpec:
+    """Complete the human file's spec: attachment points and the legs' actuators."""
     h = cfg.human
-    spec = mujoco.MjSpec.from_file(str(HUMAN_FILE))
     torso = spec.body("torso")
     torso.mass = h.torso_mass
     closet = cfg.scenario == "closet"
@@ -234,7 +234,7 @@ def build_scene(cfg: SceneConfig) -> tuple[mujoco.MjSpec, SceneLayout]:
 
     # The human stands behind the object's face; hands hold the closet's handles, shoulders
     # carry the straps at the anchor height.
-    human_nominal = mujoco.MjSpec.from_file(str(HUMAN_FILE))
+    human = mujoco.MjSpec.from_file(str(HUMAN_FILE))
     face_x = -np.asarray(cfg.closet.size if cfg.scenario == "closet" else cfg.box.size)[0] / 2
     torso0 = np.array([face_x - _TORSO_BEHIND_FACE[cfg.scenario], 0.0, 0.0])
     if cfg.scenario == "closet":
@@ -242,9 +242,10 @@ def build_scene(cfg: SceneConfig) -> tuple[mujoco.MjSpec, SceneLayout]:
     else:
         effector_world = {}
         for side in ("left", "right"):
-            nominal = np.asarray(human_nominal.site(f"{side}_shoulder_nominal").pos, dtype=float)
+            nominal = np.asarray(human.site(f"{side}_shoulder_nominal").pos, dtype=float)
             effector_world[f"{side}_shoulder"] = torso0 + [nominal[0], nominal[1], cfg.box.anchor_height]
-    spec.attach(_human_spec(cfg, effector_world, torso0), prefix=HUMAN_PREFIX, frame=world.add_frame())
+    spec.attach(_human_spec(cfg, human, effector_world, torso0), prefix=HUMAN_PREFIX,
+                frame=world.add_frame())
 
     # Robots, placed from the grasp points.
     n = len(cfg.team)
