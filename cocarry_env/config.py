@@ -229,6 +229,7 @@ def _check_type(owner: str, name: str, value: object, kind: type) -> None:
 
 
 ACTION_MODES: tuple[str, ...] = ("twist", "joint")
+BACKENDS: tuple[str, ...] = ("auto", "compiled", "python")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -288,6 +289,10 @@ class EnvConfig:
             monitor; None uses ISO/TS 15066 as commonly cited.
         protective_stop: end the episode (``termination_reason = "protective_stop"``, robots
             commanded to hold still) when the human's force breaks a safety limit.
+        backend: who runs the 1 kHz inner loop (human targets, whole-body controllers,
+            ``mj_step``): ``"compiled"`` (C++, :mod:`cocarry_env.fast_loop`), ``"python"``
+            (the readable reference; same numbers to round-off, ~5x slower) or ``"auto"``
+            (compiled when it was built at install, else Python with a warning).
     """
 
     scene: SceneConfig = field(default_factory=SceneConfig)
@@ -302,6 +307,7 @@ class EnvConfig:
     wrist_faults: object | None = None
     safety_limits: object | None = None
     protective_stop: bool = False
+    backend: str = "auto"
 
     def __post_init__(self) -> None:
         for name, kind in (("scene", SceneConfig), ("mocap", MocapConfig),
@@ -319,6 +325,9 @@ class EnvConfig:
             raise UnknownNameError(
                 f"EnvConfig.action_mode {self.action_mode!r} is unknown; valid: {', '.join(ACTION_MODES)}"
             )
+        if self.backend not in BACKENDS:
+            raise UnknownNameError(
+                f"EnvConfig.backend {self.backend!r} is unknown; valid: {', '.join(BACKENDS)}")
         _non_negative("EnvConfig", "settle_time", self.settle_time)
         _positive("EnvConfig", "drop_height", self.drop_height)
         _non_negative("EnvConfig", "end_hold", self.end_hold)

@@ -32,6 +32,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
+from cocarry_env import fast_loop
 from cocarry_env.config import EnvConfig
 from cocarry_env.errors import ActionError, ConfigError, SimulationError
 from cocarry_env.human import Human
@@ -63,6 +64,9 @@ _DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADQACC,
 )
+_F_EE, _V_H, _OFFSET, _V_EE, _PREV_ACTION, _AGE = (
+    OBS_SLICES[k] for k in ("f_ee_world", "v_h_world", "offset_ee_human", "v_ee_world", "prev_action",
+                            "v_h_age"))
 _LIMIT_KINDS = ("joint_position", "joint_velocity", "actuator_force", "ee_speed")
 _EE_SPEED_LIMIT = 1.7  # [m/s] Franka's Cartesian velocity limit, applied to every robot
 _SETTLED_CACHE_SIZE = 32  # settled states kept per env (about 4 KiB each)
@@ -143,6 +147,7 @@ class CoCarryEnv(ParallelEnv):
         }
         n = len(self.robots)
         self._obs = np.zeros((n, OBS_SIZE))
+        self._obs_buf = np.zeros((n, OBS_SIZE))
         self._v_d = np.zeros((n, 3))
         self._x_d = np.zeros((n, 3))
         self._R_d = np.zeros((n, 3, 3))
@@ -183,6 +188,30 @@ class CoCarryEnv(ParallelEnv):
         # limits, actuators at their force limit, end effector above Franka's Cartesian 1.7 m/s.
         self._limit_counts = np.zeros((n, 4), dtype=int)
         self._sat_seen = np.zeros(n, dtype=int)
+        self._limit_tables_cached = self._limit_tables()
+        self._fast = self._build_fast_loop()
+        self._tick_times = np.zeros(self._n_sub)
+        self._tick_v_h = np.zeros((self._n_sub, 3))
+
+    def _build_fast_loop(self):
+        """The compiled inner loop (``config.backend``), or None for the Python one."""
+        backend = self.config.backend
+        if backend == "python":
+            return None
+        if not fast_loop.available():
+            if backend == "compiled":
+                raise ConfigError(f"backend='compiled' but the compiled loop is not built "
+                                  f"({fast_loop.IMPORT_ERROR}); reinstall with a C++ compiler")
+            warnings.warn(f"the compiled inner loop is not built ({fast_loop.IMPORT_ERROR}); "
+                          "running the ~5x slower Python loop (EnvConfig(backend='python') "
+                          "silences this)", stacklevel=3)
+            return None
+        return fast_loop.build_fast_loop(self)
+
+    @property
+    def backend(self) -> str:
+        """``"compiled"`` or ``"python"``: who runs the inner loop of this env."""
+        return "python" if self._fast is None else "compiled"
 
     # ------------------------------------------------------------------ spaces
     def _obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -287,6 +316,8 @@ class CoCarryEnv(ParallelEnv):
         if path_cfg is not self.human.path.config:
             self.human.path = HumanPath(path_cfg)
             self._episode_len = self.human.path.duration + self.config.end_hold
+            if self._fast is not None:
+                fast_loop.set_path(self._fast, self)
         if noise != self._wrist_faults.noise_std:
             self._wrist_faults = replace(self._nominal_faults, noise_std=noise)
             self._wrist = [WristSensor(self._wrist_faults) for _ in self.robots]
@@ -366,14 +397,20 @@ class CoCarryEnv(ParallelEnv):
         cfg = self.config
         d, m = self.data, self.model
         reason = None
-        for _ in range(self._n_sub):
-            self.human.before_substep(d, self.time)
-            if cfg.action_mode == "twist":
-                self._x_d += self._v_d * self.physics_dt
-                self._control_tick()
-            mujoco.mj_step(m, d)
-            self.time += self.physics_dt
-            self.mocap.observe(self.time, self._true_v_h())
+        if self._fast is not None:
+            self.human.write_hold_targets(d)
+            self.time = self._fast.run(self._n_sub, self.time, cfg.action_mode == "twist",
+                                       self._tick_times, self._tick_v_h)
+            self.mocap.observe_ticks(self._tick_times, self._tick_v_h)
+        else:
+            for _ in range(self._n_sub):
+                self.human.before_substep(d, self.time)
+                if cfg.action_mode == "twist":
+                    self._x_d += self._v_d * self.physics_dt
+                    self._control_tick()
+                mujoco.mj_step(m, d)
+                self.time += self.physics_dt
+                self.mocap.observe(self.time, self._true_v_h())
         # MuJoCo's warning counters are cumulative, so one check per policy step catches any
         # divergence within it (MuJoCo has then reset the state: the episode ends here).
         reason = self._divergence()
@@ -439,6 +476,9 @@ class CoCarryEnv(ParallelEnv):
 
     def _control_tick(self) -> None:
         """Every physics tick: each robot's whole-body controller tracks its x_d."""
+        if self._fast is not None:
+            self._fast.control_tick()
+            return
         d, dt = self.data, self.physics_dt
         self._twist_d[:, :3] = self._v_d
         for i, (io, ctrl) in enumerate(zip(self.robots, self.controllers, strict=True)):
@@ -463,14 +503,19 @@ class CoCarryEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ sensing
     def _read_human(self) -> None:
+        # The ufuncs np.mean / np.sum / np.linalg.norm(axis=1) reduce to, called directly (the
+        # same numbers; this runs every policy step).
         d = self.data
-        np.mean(self.human.attachment_positions(d), axis=0, out=self._p_h)
+        pos = self.human.attachment_positions(d)
+        np.add.reduce(pos, axis=0, out=self._p_h)
+        self._p_h /= pos.shape[0]
         self.human.mean_attachment_velocity(d, self._v_h)
         forces = self.human.interaction_forces(d)
-        np.sum(forces, axis=0, out=self._f_human)
-        self._f_regions[:] = np.linalg.norm(forces, axis=1)
+        np.add.reduce(forces, axis=0, out=self._f_human)
+        np.sqrt(np.add.reduce(forces * forces, axis=1), out=self._f_regions)
         # What each body region bears in all: the effort plus the static load it holds.
-        self._f_regions_total[:] = np.linalg.norm(forces + self.human.hold, axis=1)
+        total = forces + self.human.hold
+        np.sqrt(np.add.reduce(total * total, axis=1), out=self._f_regions_total)
 
     def _true_v_h(self) -> np.ndarray:
         return self.human.mean_attachment_velocity(self.data, self._v_h)
@@ -480,39 +525,55 @@ class CoCarryEnv(ParallelEnv):
         self._read_human()
         v_h_rep = self.mocap.reported_velocity
         age = self.mocap.age
+        if self._fast is not None:
+            self._fast.read_states()  # every robot's io.state, one Pinocchio pass each
+        obs = self._obs
         for i, io in enumerate(self.robots):
-            state = io.read_state(d)
+            state = io.state if self._fast is not None else io.read_state(d)
             f = io.wrist_force(d, self._f_ee[i])
             self._wrist[i].measure(f, self.dt, out=f)  # saturation, noise, drift, spikes
             self._adm[i].update(f, self.dt)
-            o = self._obs[i]
-            o[OBS_SLICES["f_ee_world"]] = f
-            o[OBS_SLICES["v_h_world"]] = v_h_rep
-            o[OBS_SLICES["offset_ee_human"]] = state.p_world_ee - self._p_h - self._offset0[i]
-            o[OBS_SLICES["v_ee_world"]] = state.twist_ee_world[:3]
-            o[OBS_SLICES["prev_action"]] = self._v_d[i]
-            o[OBS_SLICES["v_h_age"]] = min(age, _MAX_AGE)
-            clipped = np.clip(o, self._obs_low, self._obs_high)
-            if (clipped != o).any():
-                self._obs_clipped[i] += 1
-                o[:] = clipped
+            o = obs[i]
+            o[_F_EE] = f
+            o[_V_H] = v_h_rep
+            np.subtract(state.p_world_ee, self._p_h, out=o[_OFFSET])
+            o[_OFFSET] -= self._offset0[i]
+            o[_V_EE] = state.twist_ee_world[:3]
+            o[_PREV_ACTION] = self._v_d[i]
+            o[_AGE] = min(age, _MAX_AGE)
+        # One clip for every robot; a robot's row counts once if any of its entries was clipped.
+        clipped = np.clip(obs, self._obs_low, self._obs_high, out=self._obs_buf)
+        changed = (clipped != obs).any(axis=1)
+        if changed.any():
+            self._obs_clipped += changed
+            obs[:] = clipped
+
+    def _limit_tables(self) -> list[tuple[np.ndarray, ...]]:
+        """Per robot: position bounds and speed limits with their tolerances, and the indices
+        and force limits of its force-limited actuators (fixed for the model)."""
+        m, tables = self.model, []
+        for io, acts in zip(self.robots, self._act_idx, strict=True):
+            rm = io.model
+            limited = acts[m.actuator_forcelimited[acts].astype(bool)]
+            tables.append((rm.q_min - 1e-6, rm.q_max + 1e-6, rm.v_max * (1 + 1e-6), limited,
+                           m.actuator_forcerange[limited, 1] * (1 - 1e-9)))
+        return tables
 
     def _count_limits(self) -> None:
         """Count (per policy step) the limits that were or would have been exceeded."""
-        d, m = self.data, self.model
+        force = self.data.actuator_force
         for i, io in enumerate(self.robots):
-            rm, state = io.model, io.state
-            q, v = state.q, state.v
+            q_lo, q_hi, v_hi, limited, f_hi = self._limit_tables_cached[i]
+            state = io.state
+            q = state.q
             counts = self._limit_counts[i]
-            counts[0] += bool(((q < rm.q_min - 1e-6) | (q > rm.q_max + 1e-6)).any())
-            counts[1] += bool((np.abs(v) > rm.v_max * (1 + 1e-6)).any())
-            acts = self._act_idx[i]
-            limited = m.actuator_forcelimited[acts].astype(bool)
-            at_limit = np.abs(d.actuator_force[acts]) >= m.actuator_forcerange[acts, 1] * (1 - 1e-9)
+            counts[0] += bool((q < q_lo).any() or (q > q_hi).any())
+            counts[1] += bool((np.abs(state.v) > v_hi).any())
             torque_clipped = self._ctrl_saturated[i] != self._sat_seen[i]  # MOCA's clip to tau_max
             self._sat_seen[i] = self._ctrl_saturated[i]
-            counts[2] += bool((limited & at_limit).any()) or torque_clipped
-            counts[3] += bool(np.linalg.norm(state.twist_ee_world[:3]) > _EE_SPEED_LIMIT)
+            counts[2] += bool((np.abs(force[limited]) >= f_hi).any()) or torque_clipped
+            t = state.twist_ee_world
+            counts[3] += bool(math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2]) > _EE_SPEED_LIMIT)
 
     def _observations(self) -> dict[str, np.ndarray]:
         return {a: self._obs[i].copy() for i, a in enumerate(self.possible_agents) if a in self.agents}

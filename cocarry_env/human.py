@@ -91,7 +91,32 @@ class Human:
         self.path.position(t, out=self._plan_p)
         self.path.velocity(t, out=self._plan_v)
         data.ctrl[self._torso_act] = self.torso0 + self._plan_p + self._lead * self._plan_v
+        self.write_hold_targets(data)
+
+    def write_hold_targets(self, data: mujoco.MjData) -> None:
+        """The attachment points' targets that hold the learned static load (constant)."""
         data.ctrl[self._eff_act] = self.hold / self._kp
+
+    # What the compiled loop (cocarry_env/fast_loop.py) needs to do before_substep's work and
+    # mean_attachment_velocity's.
+    @property
+    def torso_actuators(self) -> np.ndarray:
+        return self._torso_act
+
+    @property
+    def lead(self) -> np.ndarray:
+        """Velocity feed-forward through the torso target [s], (3,)."""
+        return self._lead
+
+    @property
+    def velocity_index(self) -> np.ndarray:
+        """qvel indices of the torso and each attachment point, (1 + E, 3)."""
+        return self._vh_idx
+
+    @property
+    def velocity_weights(self) -> np.ndarray:
+        """Weights of those rows in v_h, (1 + E,)."""
+        return self._vh_weights
 
     def planned_position(self, t: float) -> np.ndarray:
         """The torso's intended position at time ``t`` [m]."""

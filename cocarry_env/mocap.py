@@ -345,6 +345,31 @@ class MotionCapture:
             fresh = True
         self._fresh = fresh
 
+    def observe_ticks(self, times: np.ndarray, v_true: np.ndarray) -> None:
+        """:meth:`observe` for a run of physics ticks at ``times`` (n,) with velocities (n, 3).
+
+        The same result as calling :meth:`observe` tick by tick; ticks on which nothing is
+        sampled or delivered are skipped, so a policy step costs a few samples, not n calls.
+        """
+        if not self._ready:
+            raise SimulationError("MotionCapture.observe() called before reset()")
+        n = len(times)
+        if n == 0:
+            return
+        tol, period, t0, latency = self._tol, self._period, self._t0, self._latency
+        observed_last = False
+        for k in range(n):
+            t = float(times[k])
+            sample_due = self._every_tick or t + tol >= t0 + self._k_next * period
+            delivery_due = self._count and self._buf_t[self._head] <= t + tol - latency
+            observed_last = bool(sample_due or delivery_due or t < self._t - tol)
+            if observed_last:
+                self.observe(t, v_true[k])
+        if not observed_last:  # what observe() leaves after a tick with nothing to do
+            self._t = float(times[-1])
+            self._fresh = False
+            self._sent_now = False
+
     def _sample(self, t: float, v_true: np.ndarray) -> None:
         if self._dropouts.active(t):
             return  # lost on the link: nothing arrives, the delivered value is held

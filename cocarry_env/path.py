@@ -259,6 +259,11 @@ class HumanPath:
                 spans[s.sub_movement] = (t0, s.t_end)
         return spans
 
+    def segment_table(self) -> dict[str, list]:
+        """The schedule as plain lists (t0, T, moving, start, disp), for the compiled loop."""
+        return {"t0": list(self._t0), "T": list(self._T), "moving": list(self._moving),
+                "start": [list(s) for s in self._start], "disp": [list(d) for d in self._disp]}
+
     # ------------------------------------------------------------------------ scalar queries
     def _locate(self, t: float) -> tuple[int, float]:
         """Segment index and normalised phase in [0, 1] of time ``t``."""

@@ -377,6 +377,32 @@ class ClikController:
         self._q_max_dt = self._q_max * inv_dt
         self._inv_dt = inv_dt
 
+    def fast_loop_parameters(self, dt: float) -> dict:
+        """Parameters (copied) and buffers (shared, updated in place) for the compiled loop of
+        ``cocarry_env.fast_loop``, which runs this controller's ``compute`` in C++ and calls
+        back :meth:`solve_problem_in_buffers` on ticks where a bound binds."""
+        if dt != self._dt:
+            self._set_dt(dt)
+        cfg = self.config
+        return {
+            "nK_eff": self._nK_eff.tolist(), "w_1": self._w_1.tolist(), "w_2": self._w_2.tolist(),
+            "ns_gain": self._ns_gain.tolist(), "ns_active": self._ns_active,
+            "qp_shortcut": cfg.qp_shortcut, "v_max": self._v_max.tolist(),
+            "q_min_dt": self._q_min_dt.tolist(), "q_max_dt": self._q_max_dt.tolist(),
+            "inv_dt": self._inv_dt, "guard_bounds": self._guard_bounds,
+            "damping_min": cfg.damping_min, "damping_max": cfg.damping_max,
+            "manipulability_threshold": cfg.manipulability_threshold, "q_0": self._q_0.tolist(),
+            "q_cmd": self._q_cmd, "H": self._H, "g": self._g, "lb": self._lb, "ub": self._ub,
+            "solve_qp": self.solve_problem_in_buffers,
+        }
+
+    def solve_problem_in_buffers(self, damping: float, manipulability: float) -> np.ndarray:
+        """:meth:`solve_qp` on the problem the compiled loop wrote into this controller's
+        H, g, lb, ub buffers (same answer as the Python path: shortcut, ProxQP, polish)."""
+        self._k = damping
+        self._P_chol = None
+        return self.solve_qp(ClikQP(self._H, self._g, self._lb, self._ub, damping, manipulability))
+
     def build_qp(self, state: RobotState, reference: CartesianReference, dt: float) -> ClikQP:
         """Matrices of the first task's QP for this tick (see the module docstring)."""
         if self._qp is None:

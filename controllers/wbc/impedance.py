@@ -306,6 +306,27 @@ class ImpedanceController:
         self._b = np.zeros(N_BASE)
         self._is_reset = False
 
+    def _set_dt(self, dt: float) -> None:
+        if not dt > 0:
+            raise ControllerInputError(f"dt must be > 0, got {dt!r}")
+        self._dt = dt
+        self._a = np.exp(-self._d_b * self._m_b_inv * dt)
+        self._b = (1.0 - self._a) / self._d_b
+
+    def fast_loop_parameters(self, dt: float) -> dict:
+        """Parameters (copied) and state buffers (shared, updated in place) for the compiled
+        loop of ``cocarry_env.fast_loop``, which runs this controller's ``compute`` in C++."""
+        if dt != self._dt:
+            self._set_dt(dt)
+        return {
+            "K_d": self._K_d.tolist(), "D_d": self._D_d.tolist(), "m_b": self._m_b.tolist(),
+            "m_b_inv": self._m_b_inv.tolist(), "nK_0": self._nK_0.tolist(), "nD_0": self._nD_0.tolist(),
+            "h_inv": self._h_inv.tolist(), "h_identity": self._h_identity, "reg": self._reg,
+            "comp_mode": self._comp_mode, "tau_max": self._tau_max.tolist(),
+            "zoh_a": self._a.tolist(), "zoh_b": self._b.tolist(),
+            "v_b": self._v_b, "F": self._F, "tau_0": self._tau_0, "q_0": self._q_0,
+        }
+
     @staticmethod
     def _sized(name: str, value: float | tuple[float, ...], n: int) -> np.ndarray:
         arr = np.asarray(value, dtype=float)
@@ -407,11 +428,7 @@ class ImpedanceController:
         tau_c = self._torque(state, reference)
         # Base admittance M_b qddot_b + D_b qdot_b = tau_b, exact zero-order-hold step.
         if dt != self._dt:
-            if not dt > 0:
-                raise ControllerInputError(f"dt must be > 0, got {dt!r}")
-            self._dt = dt
-            self._a = np.exp(-self._d_b * self._m_b_inv * dt)
-            self._b = (1.0 - self._a) / self._d_b
+            self._set_dt(dt)
         v_b = self._v_b
         v_b *= self._a
         v_b += self._b * tau_c[:N_BASE]
