@@ -18,15 +18,17 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
-#include "pinocchio/algorithm/compute-all-terms.hpp"
+#include "pinocchio/algorithm/crba.hpp"
 #include "pinocchio/algorithm/frames.hpp"
 #include "pinocchio/algorithm/jacobian.hpp"
+#include "pinocchio/algorithm/rnea.hpp"
 #include "pinocchio/multibody.hpp"
 #include "pinocchio/spatial.hpp"
 
@@ -131,13 +133,17 @@ pin::Model build_model(const py::dict& spec) {
 
 // Upper Cholesky of an SPD matrix; regularised once (trace-relative) if it fails, as
 // controllers/wbc/impedance.py's _cholesky does.
-bool cholesky(Eigen::LLT<Mat, Eigen::Upper>& llt, const Mat& A, double damping) {
+template <typename Matrix>
+bool cholesky(Eigen::LLT<Matrix, Eigen::Upper>& llt, const Matrix& A, double damping) {
   llt.compute(A);
   if (llt.info() == Eigen::Success) return true;
   const double reg = damping * std::max(A.trace() / static_cast<double>(A.rows()), 1e-12);
-  llt.compute(A + reg * Mat::Identity(A.rows(), A.cols()));
+  llt.compute(A + reg * Matrix::Identity(A.rows(), A.cols()));
   return llt.info() == Eigen::Success;
 }
+
+using Mat6 = Eigen::Matrix<double, 6, 6>;
+using Vec6 = Eigen::Matrix<double, 6, 1>;
 
 struct Robot {
   int kind = 0;  // 0: MOCA (torque), 1: Kairos (position servos)
@@ -153,6 +159,11 @@ struct Robot {
   Eigen::Matrix<double, 6, 1> e, twist;
   Eigen::Vector3d p;
   Eigen::Matrix3d R;
+  // Wrist F/T: sensor site, first sensordata entry, hand weight, the env's tare buffer.
+  int ft_site = -1, ft_adr = -1;
+  Eigen::Vector3d hand_weight = Eigen::Vector3d::Zero();
+  Buffer f_tare;
+  double wbc_seconds = 0.0;  // time spent in this robot's controller (when profiling)
   // The env's RobotState arrays (filled by read_states).
   Buffer s_q, s_v, s_p, s_R, s_twist, s_J, s_M, s_nle, s_g;
 
@@ -166,7 +177,9 @@ struct Robot {
   Mat A, M_a, MG, G;
   Vec tau_0, tau_c, tau_a, dq;
   Eigen::Matrix<double, 6, 1> F, y;
-  Eigen::LLT<Mat, Eigen::Upper> llt_a, llt_task;
+  Eigen::LLT<Mat, Eigen::Upper> llt_a;
+  Eigen::LLT<Mat6, Eigen::Upper> llt_task, llt_m;
+  Mat6 JA;
 
   // Kairos parameters and state.
   Vec nK_eff, w_1, w_2, ns_gain, v_max, q_min_dt, q_max_dt;
@@ -175,7 +188,7 @@ struct Robot {
   Buffer q_cmd, H_buf, g_buf, lb_buf, ub_buf;
   py::object solve_qp;  // the controller's own ProxQP path, called when a bound binds
   Mat H, w1J;
-  Vec g, lb, ub, qdot, qdot_0, x;
+  Vec g, lb, ub, qdot, qdot_0, x, rhs;
   Eigen::LLT<Mat, Eigen::Upper> llt_p;
 };
 
@@ -221,6 +234,10 @@ class FastLoop {
     r.ctrl_base = int_list(io["ctrl_base_idx"]);
     r.ctrl_arm = int_list(io["ctrl_arm_idx"]);
     r.row = io["row"].cast<int>();
+    r.ft_site = io["ft_site"].cast<int>();
+    r.ft_adr = io["ft_adr"].cast<int>();
+    r.hand_weight = vec(io["hand_weight_world"]);
+    r.f_tare = Buffer(io["f_tare_world"], 3, "f_tare_world");
     if (static_cast<int>(r.qpos_idx.size()) != r.nv || static_cast<int>(r.ctrl_arm.size()) != r.na)
       throw std::invalid_argument("fast loop: index lists do not match the model");
     const int nv = r.nv;
@@ -294,6 +311,7 @@ class FastLoop {
       r.qdot = Vec::Zero(nv);
       r.qdot_0 = Vec::Zero(nv);
       r.x = Vec::Zero(nv);
+      r.rhs = Vec::Zero(nv);
     }
     robots_.push_back(std::move(r));
   }
@@ -330,9 +348,90 @@ class FastLoop {
   // The WBC of every robot for one tick (no physics step): what env._control_tick does.
   void control_tick() {
     for (auto& r : robots_) {
+      const auto t0 = profile_ ? Clock::now() : Clock::time_point();
       for (int a = 0; a < 3; ++a) twist_d_[6 * r.row + a] = v_d_[3 * r.row + a];
       if (r.kind == 0) moca_tick(r);
       else kairos_tick(r);
+      if (profile_) r.wbc_seconds += seconds_since(t0);
+    }
+  }
+
+  // Where the inner loop's time goes: on between timings() calls, which return and reset the
+  // totals [s]. Off by default (the clock reads cost ~0.1 us per tick).
+  void set_profiling(bool on) { profile_ = on; }
+
+  py::dict timings() {
+    py::dict out;
+    out["ticks"] = ticks_;
+    out["physics"] = t_physics_;
+    out["human"] = t_human_;
+    out["loop_other"] = t_other_;
+    py::dict wbc;
+    for (auto& r : robots_) {
+      wbc[py::str(r.name)] = r.wbc_seconds;
+      r.wbc_seconds = 0.0;
+    }
+    out["wbc"] = wbc;
+    ticks_ = 0;
+    t_physics_ = t_human_ = t_other_ = 0.0;
+    return out;
+  }
+
+  void set_sensors(py::array site_xpos, py::array site_xmat, py::array sensordata,
+                   py::array actuator_force, py::object eff_site, py::object eff_act, py::array hold,
+                   py::array p_h, py::array v_h, py::array f_human, py::array f_regions,
+                   py::array f_regions_total, py::array f_ee) {
+    site_xpos_ = Buffer(site_xpos, 3, "site_xpos");
+    site_xmat_ = Buffer(site_xmat, 9, "site_xmat");
+    sensordata_ = Buffer(sensordata, 3, "sensordata");
+    actuator_force_ = Buffer(actuator_force, 1, "actuator_force");
+    eff_site_ = int_list(eff_site);
+    eff_act_ = int_list(eff_act);
+    const auto n_eff = static_cast<py::ssize_t>(eff_site_.size());
+    if (n_eff == 0 || static_cast<py::ssize_t>(eff_act_.size()) != 3 * n_eff)
+      throw std::invalid_argument("fast loop: attachment sites and actuators differ in number");
+    hold_ = Buffer(hold, 3 * n_eff, "hold");
+    p_h_ = Buffer(p_h, 3, "p_h");
+    v_h_ = Buffer(v_h, 3, "v_h");
+    f_human_ = Buffer(f_human, 3, "f_human");
+    f_regions_ = Buffer(f_regions, n_eff, "f_regions");
+    f_regions_total_ = Buffer(f_regions_total, n_eff, "f_regions_total");
+    f_ee_ = Buffer(f_ee, 3 * static_cast<py::ssize_t>(robots_.size()), "f_ee");
+  }
+
+  // What env._read_human and RobotIO.wrist_force read, in one call: the human's mean
+  // attachment position and velocity, its effort (total and per region, with and without the
+  // held load), and every robot's tared wrist force in the world frame.
+  void read_sensors() {
+    const size_t n_eff = eff_site_.size();
+    double f_tot[3] = {0, 0, 0}, pos[3] = {0, 0, 0};
+    for (size_t e = 0; e < n_eff; ++e) {
+      double sq = 0.0, sq_total = 0.0;
+      for (int a = 0; a < 3; ++a) {
+        pos[a] += site_xpos_[3 * eff_site_[e] + a];
+        const double f = actuator_force_[eff_act_[3 * e + a]] - hold_[3 * e + a];
+        f_tot[a] += f;
+        sq += f * f;
+        const double total = f + hold_[3 * e + a];
+        sq_total += total * total;
+      }
+      f_regions_[e] = std::sqrt(sq);
+      f_regions_total_[e] = std::sqrt(sq_total);
+    }
+    for (int a = 0; a < 3; ++a) {
+      p_h_[a] = pos[a] / static_cast<double>(n_eff);
+      f_human_[a] = f_tot[a];
+    }
+    true_v_h(v_h_.data);
+    for (auto& r : robots_) {
+      // MuJoCo's force sensor gives, in the site frame, the force the hand transmits to the
+      // flange; the object's force on the hand is the hand's weight minus it (world frame).
+      const double* R = &site_xmat_[9 * r.ft_site];
+      const double* f = &sensordata_[r.ft_adr];
+      for (int a = 0; a < 3; ++a) {
+        const double rf = R[3 * a] * f[0] + R[3 * a + 1] * f[1] + R[3 * a + 2] * f[2];
+        f_ee_[3 * r.row + a] = (r.hand_weight[a] - rf) - r.f_tare[a];
+      }
     }
   }
 
@@ -342,7 +441,9 @@ class FastLoop {
     Buffer times(times_out, n, "times_out"), vh(v_h_out, 3 * static_cast<py::ssize_t>(n), "v_h_out");
     const size_t n_rob = robots_.size();
     for (int k = 0; k < n; ++k) {
+      auto t0 = profile_ ? Clock::now() : Clock::time_point();
       human_targets(t);
+      if (profile_) t_human_ += seconds_since(t0);
       if (twist_mode) {
         for (size_t i = 0; i < n_rob; ++i) {
           const int row = robots_[i].row;
@@ -350,18 +451,23 @@ class FastLoop {
         }
         control_tick();
       }
+      if (profile_) t0 = Clock::now();
       mj_step_(m_, d_);
+      if (profile_) t_physics_ += seconds_since(t0);
+      if (profile_) t0 = Clock::now();
       t += dt_;
       times[k] = t;
       true_v_h(&vh[3 * k]);
+      if (profile_) t_other_ += seconds_since(t0);
     }
+    ticks_ += n;
     return t;
   }
 
   // Fill each robot's Python RobotState with one Pinocchio pass (as RobotIO.read_state).
   void read_states() {
     for (auto& r : robots_) {
-      full_state(r);
+      full_state(r, true);
       for (int i = 0; i < r.nv; ++i) {
         r.s_q[i] = r.q[i];
         r.s_v[i] = r.v[i];
@@ -399,12 +505,18 @@ class FastLoop {
     pin::getFrameJacobian(r.model, r.data, r.ee, pin::LOCAL_WORLD_ALIGNED, r.J);
   }
 
-  // q, v from MuJoCo, then computeAllTerms and the frame terms (controllers/robot_model.py).
-  void full_state(Robot& r) {
+  // q, v from MuJoCo, then M, nle (and g if asked), the joint Jacobians and the frame terms:
+  // the RobotState of controllers/robot_model.py. Python takes them all from computeAllTerms;
+  // here the three dedicated passes (same M bit for bit, nle and g to ~1e-14) cost half as
+  // much, as computeAllTerms also computes centroidal and energy terms nobody reads.
+  void full_state(Robot& r, bool with_gravity) {
     read_joints(r);
-    pin::computeAllTerms(r.model, r.data, r.q, r.v);
+    pin::crba(r.model, r.data, r.q, pin::Convention::WORLD);
     r.data.M.triangularView<Eigen::StrictlyLower>() =
         r.data.M.transpose().triangularView<Eigen::StrictlyLower>();
+    pin::nonLinearEffects(r.model, r.data, r.q, r.v);
+    if (with_gravity) pin::computeGeneralizedGravity(r.model, r.data, r.q);
+    pin::computeJointJacobians(r.model, r.data, r.q);
     frame_terms(r);
     r.twist.noalias() = r.J * r.v;
   }
@@ -418,7 +530,7 @@ class FastLoop {
   }
 
   void moca_tick(Robot& r) {
-    full_state(r);
+    full_state(r, r.comp_mode != 3);  // g only where the compensation uses it
     const int nv = r.nv, na = r.na;
     pose_error(r, r.p, r.R);
     // F = D_d (xdot_d - xdot) + K_d (x_d - x)
@@ -432,12 +544,15 @@ class FastLoop {
       for (int a = 0; a < 6; ++a) r.A(i, a) = r.J(a, i) * r.m_b_inv[i];
     r.M_a = r.data.M.bottomRightCorner(na, na);
     if (!cholesky(r.llt_a, r.M_a, r.reg)) fail(r, "arm inertia M_a is not positive definite");
-    r.A.bottomRows(na) = r.llt_a.solve(r.J.rightCols(na).transpose());
+    auto A_arm = r.A.bottomRows(na);
+    A_arm = r.J.rightCols(na).transpose();
+    r.llt_a.solveInPlace(A_arm);
     if (r.h_identity) {
       // tau_c = tau_0 + J^T (F - (J M^-1 J^T)^-1 A^T tau_0)
-      const Mat JA = r.J * r.A;
-      if (!cholesky(r.llt_task, JA, r.reg)) fail(r, "J M^-1 J^T is not positive definite");
-      r.y = r.llt_task.solve(r.A.transpose() * r.tau_0);
+      r.JA.noalias() = r.J * r.A;
+      if (!cholesky(r.llt_task, r.JA, r.reg)) fail(r, "J M^-1 J^T is not positive definite");
+      r.y.noalias() = r.A.transpose() * r.tau_0;
+      r.llt_task.solveInPlace(r.y);
       r.y = r.F - r.y;
       r.tau_c.noalias() = r.J.transpose() * r.y;
     } else {
@@ -445,7 +560,7 @@ class FastLoop {
       for (int i = 0; i < N_BASE; ++i) r.MG.row(i) = r.G.row(i) * r.m_b[i];
       r.MG.bottomRows(na).noalias() = r.M_a * r.G.bottomRows(na);
       const Mat C = r.h_inv.asDiagonal() * r.MG;
-      const Mat AtC = r.A.transpose() * C;
+      const Mat6 AtC = r.A.transpose() * C;
       if (!cholesky(r.llt_task, AtC, r.reg)) fail(r, "J M^-1 W^-1 M^-1 J^T is not positive definite");
       Eigen::Matrix<double, 6, 1> rhs = (r.J * r.A) * r.F;
       rhs -= r.A.transpose() * r.tau_0;
@@ -491,13 +606,13 @@ class FastLoop {
     Eigen::Matrix<double, 6, 1> nu;
     for (int a = 0; a < 6; ++a) nu[a] = r.e[a] * r.nK_eff[a] - twist_d_[6 * r.row + a];
     // Damping from the arm's manipulability (Nakamura-Hanafusa law with a floor).
-    const Mat JJt = r.J.rightCols(na) * r.J.rightCols(na).transpose();
-    Eigen::LLT<Mat, Eigen::Upper> llt_m(JJt);
+    r.JA.noalias() = r.J.rightCols(na) * r.J.rightCols(na).transpose();  // J_a J_a^T
+    r.llt_m.compute(r.JA);
     double w = 0.0;
-    if (llt_m.info() == Eigen::Success) {
-      w = 1.0;
-      const Mat U = llt_m.matrixU();
-      for (int i = 0; i < U.rows(); ++i) w *= U(i, i);
+    if (r.llt_m.info() == Eigen::Success) {
+      w = 1.0;  // det(U^T U) = prod(diag(U))^2, so sqrt(det) = |prod(diag(U))|
+      const auto& U = r.llt_m.matrixLLT();
+      for (int i = 0; i < 6; ++i) w *= U(i, i);
       w = std::abs(w);
     }
     double k = r.k_min;
@@ -525,7 +640,8 @@ class FastLoop {
     if (r.llt_p.info() != Eigen::Success) fail(r, "CLIK Hessian is not positive definite");
     bool inside = false;
     if (r.shortcut) {
-      r.x = -r.llt_p.solve(r.g);
+      r.x = -r.g;
+      r.llt_p.solveInPlace(r.x);
       inside = ((r.x.array() >= r.lb.array()) && (r.x.array() <= r.ub.array())).all();
     }
     if (inside) {
@@ -545,9 +661,10 @@ class FastLoop {
     if (r.ns_active) {
       // N qdot_0 with N = I - J^+ J, J^+ = P^-1 J^T W_1
       for (int i = 0; i < nv; ++i) r.qdot_0[i] = (r.q_0[i] - r.q_cmd[i]) * r.ns_gain[i];
-      const Eigen::Matrix<double, 6, 1> Jq = r.J * r.qdot_0;
-      const Vec rhs = r.w1J.transpose() * Jq;
-      r.qdot_0 -= r.llt_p.solve(rhs);
+      const Vec6 Jq = r.J * r.qdot_0;
+      r.rhs.noalias() = r.w1J.transpose() * Jq;
+      r.llt_p.solveInPlace(r.rhs);
+      r.qdot_0 -= r.rhs;
       r.qdot += r.qdot_0;
     }
     for (int i = 0; i < nv; ++i) r.qdot[i] = std::max(std::min(r.qdot[i], r.ub[i]), r.lb[i]);
@@ -596,6 +713,17 @@ class FastLoop {
     }
   }
 
+  using Clock = std::chrono::steady_clock;
+  static double seconds_since(Clock::time_point t0) {
+    return std::chrono::duration<double>(Clock::now() - t0).count();
+  }
+
+  bool profile_ = false;
+  long long ticks_ = 0;
+  double t_physics_ = 0.0, t_human_ = 0.0, t_other_ = 0.0;
+  Buffer site_xpos_, site_xmat_, sensordata_, actuator_force_, hold_;
+  Buffer p_h_, v_h_, f_human_, f_regions_, f_regions_total_, f_ee_;
+  std::vector<int> eff_site_, eff_act_;
   void (*mj_step_)(const void*, void*);
   const void* m_;
   void* d_;
@@ -623,5 +751,9 @@ PYBIND11_MODULE(_fast_loop, m) {
       .def("control_tick", &FastLoop::control_tick)
       .def("run", &FastLoop::run)
       .def("read_states", &FastLoop::read_states)
+      .def("set_sensors", &FastLoop::set_sensors)
+      .def("read_sensors", &FastLoop::read_sensors)
+      .def("set_profiling", &FastLoop::set_profiling)
+      .def("timings", &FastLoop::timings)
       .def_property_readonly("n_robots", &FastLoop::n_robots);
 }

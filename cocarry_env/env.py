@@ -425,20 +425,25 @@ class CoCarryEnv(ParallelEnv):
         terminated = reason is not None
         truncated = (not terminated) and self.time >= self._episode_len - 1e-9
         obs = self._observations()
-        rewards, infos = {}, {}
-        align = np.linalg.norm(self._obs[:, OBS_SLICES["offset_ee_human"]], axis=1)
-        f_h = float(np.linalg.norm(self._f_human))
-        for i, agent in enumerate(self.agents):
-            r_align = -cfg.reward.alignment_weight * float(align[i])
-            r_force = -cfg.reward.force_weight * f_h
-            rewards[agent] = r_align + r_force if reason != "physics_diverged" else 0.0
-            infos[agent] = self._info(i, {"reward_alignment": r_align, "reward_force": r_force,
-                                          "termination_reason": reason})
+        rewards, infos = self._rewards_and_infos(reason)
         terms = {a: terminated for a in self.agents}
         truncs = {a: truncated for a in self.agents}
         if terminated or truncated:
             self.agents = []
         return obs, rewards, terms, truncs, infos
+
+    def _rewards_and_infos(self, reason: str | None) -> tuple[dict[str, float], dict[str, dict]]:
+        cfg = self.config.reward
+        rewards, infos = {}, {}
+        align = np.linalg.norm(self._obs[:, _OFFSET], axis=1)
+        f_h = float(np.linalg.norm(self._f_human))
+        for i, agent in enumerate(self.agents):
+            r_align = -cfg.alignment_weight * float(align[i])
+            r_force = -cfg.force_weight * f_h
+            rewards[agent] = r_align + r_force if reason != "physics_diverged" else 0.0
+            infos[agent] = self._info(i, {"reward_alignment": r_align, "reward_force": r_force,
+                                          "termination_reason": reason})
+        return rewards, infos
 
     def _read_actions(self, actions: dict[str, np.ndarray]) -> None:
         if not isinstance(actions, dict):
@@ -521,16 +526,20 @@ class CoCarryEnv(ParallelEnv):
         return self.human.mean_attachment_velocity(self.data, self._v_h)
 
     def _write_observations(self) -> None:
-        d = self.data
-        self._read_human()
+        d, fast = self.data, self._fast
+        if fast is not None:
+            fast.read_sensors()  # _read_human's numbers and every robot's tared wrist force
+            fast.read_states()  # every robot's io.state, one Pinocchio pass each
+        else:
+            self._read_human()
         v_h_rep = self.mocap.reported_velocity
         age = self.mocap.age
-        if self._fast is not None:
-            self._fast.read_states()  # every robot's io.state, one Pinocchio pass each
         obs = self._obs
         for i, io in enumerate(self.robots):
-            state = io.state if self._fast is not None else io.read_state(d)
-            f = io.wrist_force(d, self._f_ee[i])
+            if fast is not None:
+                state, f = io.state, self._f_ee[i]
+            else:
+                state, f = io.read_state(d), io.wrist_force(d, self._f_ee[i])
             self._wrist[i].measure(f, self.dt, out=f)  # saturation, noise, drift, spikes
             self._adm[i].update(f, self.dt)
             o = obs[i]

@@ -110,7 +110,8 @@ def build_fast_loop(env: CoCarryEnv):
     for i, (io, ctrl) in enumerate(zip(env.robots, env.controllers, strict=True)):
         io_spec = {"qpos_idx": io.qpos_idx.tolist(), "qvel_idx": io.qvel_idx.tolist(),
                    "ctrl_base_idx": io.ctrl_base_idx.tolist(), "ctrl_arm_idx": io.ctrl_arm_idx.tolist(),
-                   "row": i}
+                   "row": i, "ft_site": io.ft_site_id, "ft_adr": io.ft_adr.start,
+                   "hand_weight_world": io.hand_weight_world.tolist(), "f_tare_world": io.f_tare_world}
         if isinstance(ctrl, ImpedanceController):
             kind, params = "moca", ctrl.fast_loop_parameters(env.physics_dt)
             params["saturated"] = env._ctrl_saturated
@@ -123,6 +124,10 @@ def build_fast_loop(env: CoCarryEnv):
     human = env.human
     loop.set_human(human.torso_actuators.tolist(), human.torso0, human.lead,
                    human.velocity_index.ravel().tolist(), human.velocity_weights)
+    loop.set_sensors(d.site_xpos, d.site_xmat, d.sensordata, d.actuator_force,
+                     human.attachment_sites.tolist(), human.attachment_actuators.ravel().tolist(),
+                     human.hold, env._p_h, env._v_h, env._f_human, env._f_regions, env._f_regions_total,
+                     env._f_ee)
     set_path(loop, env)
     return loop
 

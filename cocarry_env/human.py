@@ -114,6 +114,16 @@ class Human:
         return self._vh_idx
 
     @property
+    def attachment_sites(self) -> np.ndarray:
+        """Site ids of the attachment points, (E,)."""
+        return self._eff_site
+
+    @property
+    def attachment_actuators(self) -> np.ndarray:
+        """Actuator ids of the attachment points' impedances, (E, 3)."""
+        return self._eff_act
+
+    @property
     def velocity_weights(self) -> np.ndarray:
         """Weights of those rows in v_h, (1 + E,)."""
         return self._vh_weights
