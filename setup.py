@@ -27,7 +27,9 @@ def _cmeel_include(subdir: str) -> str:
 
 def _extensions() -> list[Pybind11Extension]:
     try:
-        include = [_cmeel_include("pinocchio"), _cmeel_include("eigen3") + "/eigen3"]
+        # The repository root too: the loop includes controllers/wbc/kernels.hpp.
+        include = [str(Path(__file__).resolve().parent), _cmeel_include("pinocchio"),
+                   _cmeel_include("eigen3") + "/eigen3"]
     except RuntimeError as exc:
         print(f"warning: not building cocarry_env._fast_loop: {exc}", file=sys.stderr)
         return []
@@ -35,6 +37,7 @@ def _extensions() -> list[Pybind11Extension]:
         Pybind11Extension(
             "cocarry_env._fast_loop",
             ["cocarry_env/_fast_loop.cpp"],
+            depends=["controllers/wbc/kernels.hpp"],
             include_dirs=include,
             cxx_std=17,
             # Pinocchio's joint variant needs these Boost.MPL limits (its CMake config sets them).

@@ -1,49 +1,35 @@
-// The env's 1 kHz inner loop in compiled code: the human's leg targets, both whole-body
-// controllers (MOCA's weighted Cartesian impedance, Kairos's CLIK) and mj_step, for every
-// physics tick of a policy step.
+// The env's 1 kHz inner loop in compiled code: for every physics tick of a policy step, the
+// human's leg targets, x_d += v_d dt, each robot's whole-body controller (the C++ laws of
+// controllers/wbc/kernels.hpp) and mj_step; plus, once per policy step, the sensing the
+// observation needs.
 //
-// It computes exactly what the Python path computes (cocarry_env/env.py with
-// controllers/wbc/impedance.py and clik_qp.py, which stay the readable reference): the same
-// formulas in the same order, with Pinocchio's own C++ algorithms on a model copied joint by
-// joint from the Python Pinocchio model (built from the MJCF in assets/). Results agree with
-// the Python path to round-off (tests/test_fast_loop.py). Nothing is owned here: every state
-// and parameter array is a numpy buffer of the env or its controllers, read and written in
-// place, so the Python objects always show the current state and either path can run any
-// tick. ProxSuite stays in Python: on the few ticks where a joint bound binds, the CLIK
-// calls back into its controller's own ``solve_qp``.
+// It computes what the Python loop (cocarry_env/env.py) computes: same formulas in the same
+// order, Pinocchio's C++ algorithms on a model copied joint by joint from the Python one
+// (itself built from the MJCF in assets/); tests/test_fast_loop.py checks the two loops
+// against each other. Nothing is owned here: every state and parameter array is a numpy
+// buffer of the env or its controllers, read and written in place, so the Python objects
+// always show the current state and either loop can run any tick.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
-#include <Eigen/Cholesky>
-#include <Eigen/Core>
 #include <algorithm>
 #include <chrono>
-#include <cmath>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
-#include "pinocchio/algorithm/crba.hpp"
-#include "pinocchio/algorithm/frames.hpp"
-#include "pinocchio/algorithm/jacobian.hpp"
-#include "pinocchio/algorithm/rnea.hpp"
-#include "pinocchio/multibody.hpp"
-#include "pinocchio/spatial.hpp"
+#include "controllers/wbc/kernels.hpp"
 
 namespace py = pybind11;
 namespace pin = pinocchio;
-
-using Vec = Eigen::VectorXd;
-using Mat = Eigen::MatrixXd;
-using Mat6x = Eigen::Matrix<double, 6, Eigen::Dynamic>;
-using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
-using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using cocarry::Mat;
+using cocarry::N_BASE;
+using cocarry::Vec;
 
 namespace {
 
-constexpr int N_BASE = 3;
 
 // A float64 numpy buffer used in place (never a converted copy).
 struct Buffer {
@@ -131,34 +117,16 @@ pin::Model build_model(const py::dict& spec) {
   return model;
 }
 
-// Upper Cholesky of an SPD matrix; regularised once (trace-relative) if it fails, as
-// controllers/wbc/impedance.py's _cholesky does.
-template <typename Matrix>
-bool cholesky(Eigen::LLT<Matrix, Eigen::Upper>& llt, const Matrix& A, double damping) {
-  llt.compute(A);
-  if (llt.info() == Eigen::Success) return true;
-  const double reg = damping * std::max(A.trace() / static_cast<double>(A.rows()), 1e-12);
-  llt.compute(A + reg * Matrix::Identity(A.rows(), A.cols()));
-  return llt.info() == Eigen::Success;
-}
-
-using Mat6 = Eigen::Matrix<double, 6, 6>;
-using Vec6 = Eigen::Matrix<double, 6, 1>;
-
+// One robot as the loop sees it: its terms and control law, its slice of MuJoCo's arrays, and
+// the Python buffers it reads and writes (kept alive here).
 struct Robot {
-  int kind = 0;  // 0: MOCA (torque), 1: Kairos (position servos)
-  std::string name;
-  pin::Model model;
-  pin::Data data;
-  pin::FrameIndex ee = 0;
-  int nv = 0, na = 0;
+  int kind = 0;  // 0: MOCA (torque, ImpedanceLaw), 1: Kairos (position servos, ClikLaw)
+  cocarry::RobotTerms terms;
+  cocarry::ImpedanceLaw impedance;
+  cocarry::ClikLaw clik;
   std::vector<int> qpos_idx, qvel_idx, ctrl_base, ctrl_arm;
   int row = 0;  // this robot's row in the env's x_d / R_d / twist_d / v_d arrays
-  Vec q, v;
-  Mat6x J;
-  Eigen::Matrix<double, 6, 1> e, twist;
-  Eigen::Vector3d p;
-  Eigen::Matrix3d R;
+  Vec command;  // base velocities then arm torques or arm targets
   // Wrist F/T: sensor site, first sensordata entry, hand weight, the env's tare buffer.
   int ft_site = -1, ft_adr = -1;
   Eigen::Vector3d hand_weight = Eigen::Vector3d::Zero();
@@ -166,30 +134,10 @@ struct Robot {
   double wbc_seconds = 0.0;  // time spent in this robot's controller (when profiling)
   // The env's RobotState arrays (filled by read_states).
   Buffer s_q, s_v, s_p, s_R, s_twist, s_J, s_M, s_nle, s_g;
-
-  // MOCA parameters and state.
-  Vec K_d, D_d, m_b_inv, m_b, q_0, nK_0, nD_0, h_inv, tau_max, zoh_a, zoh_b;
-  bool h_identity = true;
-  double reg = 1e-6;
-  int comp_mode = 3;
-  Buffer v_b, F_out, tau_0_out, q_0_buf;
-  py::array_t<long long> saturated_count;  // the env's per-robot saturation counters
-  Mat A, M_a, MG, G;
-  Vec tau_0, tau_c, tau_a, dq;
-  Eigen::Matrix<double, 6, 1> F, y;
-  Eigen::LLT<Mat, Eigen::Upper> llt_a;
-  Eigen::LLT<Mat6, Eigen::Upper> llt_task, llt_m;
-  Mat6 JA;
-
-  // Kairos parameters and state.
-  Vec nK_eff, w_1, w_2, ns_gain, v_max, q_min_dt, q_max_dt;
-  double inv_dt = 1.0, k_min = 0.1, k_0 = 2.0, w_0 = 0.02;
-  bool guard_bounds = false, ns_active = true, shortcut = true;
-  Buffer q_cmd, H_buf, g_buf, lb_buf, ub_buf;
-  py::object solve_qp;  // the controller's own ProxQP path, called when a bound binds
-  Mat H, w1J;
-  Vec g, lb, ub, qdot, qdot_0, x, rhs;
-  Eigen::LLT<Mat, Eigen::Upper> llt_p;
+  // The controller's numpy buffers the law works in (held: their memory must stay alive),
+  // and the env's saturation counters.
+  std::vector<Buffer> held;
+  py::array_t<long long> saturated_count;
 };
 
 struct PathTable {
@@ -223,12 +171,11 @@ class FastLoop {
     Robot r;
     r.kind = kind == "moca" ? 0 : (kind == "kairos" ? 1 : -1);
     if (r.kind < 0) throw std::invalid_argument("fast loop: unknown controller kind " + kind);
-    r.name = name;
-    r.model = build_model(model_spec);
-    r.data = pin::Data(r.model);
-    r.ee = static_cast<pin::FrameIndex>(r.model.nframes - 1);
-    r.nv = r.model.nv;
-    r.na = r.nv - N_BASE;
+    pin::Model model = build_model(model_spec);
+    const auto ee = static_cast<pin::FrameIndex>(model.nframes - 1);
+    r.terms.name = name;
+    r.terms.init(std::move(model), ee);
+    const int nv = r.terms.nv, na = r.terms.na;
     r.qpos_idx = int_list(io["qpos_idx"]);
     r.qvel_idx = int_list(io["qvel_idx"]);
     r.ctrl_base = int_list(io["ctrl_base_idx"]);
@@ -238,12 +185,9 @@ class FastLoop {
     r.ft_adr = io["ft_adr"].cast<int>();
     r.hand_weight = vec(io["hand_weight_world"]);
     r.f_tare = Buffer(io["f_tare_world"], 3, "f_tare_world");
-    if (static_cast<int>(r.qpos_idx.size()) != r.nv || static_cast<int>(r.ctrl_arm.size()) != r.na)
+    if (static_cast<int>(r.qpos_idx.size()) != nv || static_cast<int>(r.ctrl_arm.size()) != na)
       throw std::invalid_argument("fast loop: index lists do not match the model");
-    const int nv = r.nv;
-    r.q = Vec::Zero(nv);
-    r.v = Vec::Zero(nv);
-    r.J = Mat6x::Zero(6, nv);
+    r.command = Vec::Zero(nv);
     r.s_q = Buffer(state["q"], nv, "state.q");
     r.s_v = Buffer(state["v"], nv, "state.v");
     r.s_p = Buffer(state["p_world_ee"], 3, "state.p_world_ee");
@@ -253,65 +197,60 @@ class FastLoop {
     r.s_M = Buffer(state["M"], nv * nv, "state.M");
     r.s_nle = Buffer(state["nle"], nv, "state.nle");
     r.s_g = Buffer(state["g"], nv, "state.g");
+    auto hold = [&r, &params](const char* key, py::ssize_t size) {
+      r.held.emplace_back(params[key], size, key);
+      return r.held.back().data;
+    };
     if (r.kind == 0) {
-      r.K_d = vec(params["K_d"]);
-      r.D_d = vec(params["D_d"]);
-      r.m_b = vec(params["m_b"]);
-      r.m_b_inv = vec(params["m_b_inv"]);
-      r.q_0 = Vec::Zero(nv);
-      r.nK_0 = vec(params["nK_0"]);
-      r.nD_0 = vec(params["nD_0"]);
-      r.h_inv = vec(params["h_inv"]);
-      r.h_identity = params["h_identity"].cast<bool>();
-      r.reg = params["reg"].cast<double>();
-      r.comp_mode = params["comp_mode"].cast<int>();
-      r.tau_max = vec(params["tau_max"]);
-      r.zoh_a = vec(params["zoh_a"]);
-      r.zoh_b = vec(params["zoh_b"]);
-      r.v_b = Buffer(params["v_b"], 3, "v_b");
-      r.F_out = Buffer(params["F"], 6, "F");
-      r.tau_0_out = Buffer(params["tau_0"], nv, "tau_0");
-      r.q_0_buf = Buffer(params["q_0"], nv, "q_0");
+      auto& law = r.impedance;
+      law.K_d = vec(params["K_d"]);
+      law.D_d = vec(params["D_d"]);
+      law.m_b = vec(params["m_b"]);
+      law.m_b_inv = vec(params["m_b_inv"]);
+      law.nK_0 = vec(params["nK_0"]);
+      law.nD_0 = vec(params["nD_0"]);
+      law.h_inv = vec(params["h_inv"]);
+      law.h_identity = params["h_identity"].cast<bool>();
+      law.reg = params["reg"].cast<double>();
+      law.comp_mode = params["comp_mode"].cast<int>();
+      law.tau_max = vec(params["tau_max"]);
+      law.zoh_a = vec(params["zoh_a"]);
+      law.zoh_b = vec(params["zoh_b"]);
+      law.v_b = hold("v_b", 3);
+      law.F_out = hold("F", 6);
+      law.tau_0_out = hold("tau_0", nv);
+      law.q_0 = hold("q_0", nv);
+      law.init(nv);
       r.saturated_count = params["saturated"].cast<py::array_t<long long>>();
-      r.A = Mat::Zero(nv, 6);
-      r.MG = Mat::Zero(nv, 6);
-      r.G = Mat::Zero(nv, 6);
-      r.M_a = Mat::Zero(r.na, r.na);
-      r.tau_0 = Vec::Zero(nv);
-      r.tau_c = Vec::Zero(nv);
-      r.tau_a = Vec::Zero(r.na);
-      r.dq = Vec::Zero(nv);
     } else {
-      r.nK_eff = vec(params["nK_eff"]);
-      r.w_1 = vec(params["w_1"]);
-      r.w_2 = vec(params["w_2"]);
-      r.ns_gain = vec(params["ns_gain"]);
-      r.ns_active = params["ns_active"].cast<bool>();
-      r.shortcut = params["qp_shortcut"].cast<bool>();
-      r.v_max = vec(params["v_max"]);
-      r.q_min_dt = vec(params["q_min_dt"]);
-      r.q_max_dt = vec(params["q_max_dt"]);
-      r.inv_dt = params["inv_dt"].cast<double>();
-      r.guard_bounds = params["guard_bounds"].cast<bool>();
-      r.k_min = params["damping_min"].cast<double>();
-      r.k_0 = params["damping_max"].cast<double>();
-      r.w_0 = params["manipulability_threshold"].cast<double>();
-      r.q_0 = vec(params["q_0"]);
-      r.q_cmd = Buffer(params["q_cmd"], nv, "q_cmd");
-      r.H_buf = Buffer(params["H"], nv * nv, "H");
-      r.g_buf = Buffer(params["g"], nv, "g");
-      r.lb_buf = Buffer(params["lb"], nv, "lb");
-      r.ub_buf = Buffer(params["ub"], nv, "ub");
-      r.solve_qp = params["solve_qp"];
-      r.H = Mat::Zero(nv, nv);
-      r.w1J = Mat::Zero(6, nv);
-      r.g = Vec::Zero(nv);
-      r.lb = Vec::Zero(nv);
-      r.ub = Vec::Zero(nv);
-      r.qdot = Vec::Zero(nv);
-      r.qdot_0 = Vec::Zero(nv);
-      r.x = Vec::Zero(nv);
-      r.rhs = Vec::Zero(nv);
+      auto& law = r.clik;
+      law.nK_eff = vec(params["nK_eff"]);
+      law.w_1 = vec(params["w_1"]);
+      law.w_2 = vec(params["w_2"]);
+      law.ns_gain = vec(params["ns_gain"]);
+      law.ns_active = params["ns_active"].cast<bool>();
+      law.shortcut = params["qp_shortcut"].cast<bool>();
+      law.v_max = vec(params["v_max"]);
+      law.q_min_dt = vec(params["q_min_dt"]);
+      law.q_max_dt = vec(params["q_max_dt"]);
+      law.inv_dt = params["inv_dt"].cast<double>();
+      law.guard_bounds = params["guard_bounds"].cast<bool>();
+      law.k_min = params["damping_min"].cast<double>();
+      law.k_0 = params["damping_max"].cast<double>();
+      law.w_0 = params["manipulability_threshold"].cast<double>();
+      law.q_0 = vec(params["q_0"]);
+      law.q_cmd = hold("q_cmd", nv);
+      law.H_out = hold("H", nv * nv);
+      law.g_out = hold("g", nv);
+      law.lb_out = hold("lb", nv);
+      law.ub_out = hold("ub", nv);
+      py::object solve = params["solve_qp"];
+      law.solve_qp = [solve, nv](double damping, double manipulability, double* x) {
+        auto answer = solve(damping, manipulability).cast<py::array_t<double>>();
+        if (answer.size() != nv) throw std::runtime_error("solve_qp returned the wrong size");
+        for (int i = 0; i < nv; ++i) x[i] = answer.at(i);
+      };
+      law.init(nv);
     }
     robots_.push_back(std::move(r));
   }
@@ -350,8 +289,7 @@ class FastLoop {
     for (auto& r : robots_) {
       const auto t0 = profile_ ? Clock::now() : Clock::time_point();
       for (int a = 0; a < 3; ++a) twist_d_[6 * r.row + a] = v_d_[3 * r.row + a];
-      if (r.kind == 0) moca_tick(r);
-      else kairos_tick(r);
+      robot_tick(r);
       if (profile_) r.wbc_seconds += seconds_since(t0);
     }
   }
@@ -368,7 +306,7 @@ class FastLoop {
     out["loop_other"] = t_other_;
     py::dict wbc;
     for (auto& r : robots_) {
-      wbc[py::str(r.name)] = r.wbc_seconds;
+      wbc[py::str(r.terms.name)] = r.wbc_seconds;
       r.wbc_seconds = 0.0;
     }
     out["wbc"] = wbc;
@@ -467,21 +405,23 @@ class FastLoop {
   // Fill each robot's Python RobotState with one Pinocchio pass (as RobotIO.read_state).
   void read_states() {
     for (auto& r : robots_) {
-      full_state(r, true);
-      for (int i = 0; i < r.nv; ++i) {
-        r.s_q[i] = r.q[i];
-        r.s_v[i] = r.v[i];
-        r.s_nle[i] = r.data.nle[i];
-        r.s_g[i] = r.data.g[i];
-        for (int j = 0; j < r.nv; ++j) r.s_M.at(i, j) = r.data.M(i, j);
+      auto& s = r.terms;
+      read_joints(r);
+      s.dynamics(true);
+      for (int i = 0; i < s.nv; ++i) {
+        r.s_q[i] = s.q[i];
+        r.s_v[i] = s.v[i];
+        r.s_nle[i] = s.data.nle[i];
+        r.s_g[i] = s.data.g[i];
+        for (int j = 0; j < s.nv; ++j) r.s_M.at(i, j) = s.data.M(i, j);
       }
       for (int a = 0; a < 3; ++a) {
-        r.s_p[a] = r.p[a];
-        for (int b = 0; b < 3; ++b) r.s_R.at(a, b) = r.R(a, b);
+        r.s_p[a] = s.p[a];
+        for (int b = 0; b < 3; ++b) r.s_R.at(a, b) = s.R(a, b);
       }
       for (int a = 0; a < 6; ++a) {
-        r.s_twist[a] = r.twist[a];
-        for (int j = 0; j < r.nv; ++j) r.s_J.at(a, j) = r.J(a, j);
+        r.s_twist[a] = s.twist[a];
+        for (int j = 0; j < s.nv; ++j) r.s_J.at(a, j) = s.J(a, j);
       }
     }
   }
@@ -490,191 +430,35 @@ class FastLoop {
 
  private:
   void read_joints(Robot& r) {
-    for (int i = 0; i < r.nv; ++i) {
-      r.q[i] = qpos_[r.qpos_idx[i]];
-      r.v[i] = qvel_[r.qvel_idx[i]];
+    for (int i = 0; i < r.terms.nv; ++i) {
+      r.terms.q[i] = qpos_[r.qpos_idx[i]];
+      r.terms.v[i] = qvel_[r.qvel_idx[i]];
     }
   }
 
-  void frame_terms(Robot& r) {
-    pin::updateFramePlacement(r.model, r.data, r.ee);
-    const auto& f = r.data.oMf[r.ee];
-    r.p = f.translation();
-    r.R = f.rotation();
-    r.J.setZero();
-    pin::getFrameJacobian(r.model, r.data, r.ee, pin::LOCAL_WORLD_ALIGNED, r.J);
-  }
-
-  // q, v from MuJoCo, then M, nle (and g if asked), the joint Jacobians and the frame terms:
-  // the RobotState of controllers/robot_model.py. Python takes them all from computeAllTerms;
-  // here the three dedicated passes (same M bit for bit, nle and g to ~1e-14) cost half as
-  // much, as computeAllTerms also computes centroidal and energy terms nobody reads.
-  void full_state(Robot& r, bool with_gravity) {
-    read_joints(r);
-    pin::crba(r.model, r.data, r.q, pin::Convention::WORLD);
-    r.data.M.triangularView<Eigen::StrictlyLower>() =
-        r.data.M.transpose().triangularView<Eigen::StrictlyLower>();
-    pin::nonLinearEffects(r.model, r.data, r.q, r.v);
-    if (with_gravity) pin::computeGeneralizedGravity(r.model, r.data, r.q);
-    pin::computeJointJacobians(r.model, r.data, r.q);
-    frame_terms(r);
-    r.twist.noalias() = r.J * r.v;
-  }
-
-  // e = [p_d - p; log3(R_d R^T)] (controllers/wbc/reference.py).
-  void pose_error(Robot& r, const Eigen::Vector3d& p, const Eigen::Matrix3d& R) {
-    Eigen::Map<const RowMat3> R_d(&R_d_[9 * r.row]);
-    for (int a = 0; a < 3; ++a) r.e[a] = x_d_[3 * r.row + a] - p[a];
-    const Eigen::Matrix3d Rerr = R_d * R.transpose();
-    r.e.tail<3>() = pin::log3(Rerr);
-  }
-
-  void moca_tick(Robot& r) {
-    full_state(r, r.comp_mode != 3);  // g only where the compensation uses it
-    const int nv = r.nv, na = r.na;
-    pose_error(r, r.p, r.R);
-    // F = D_d (xdot_d - xdot) + K_d (x_d - x)
-    for (int a = 0; a < 6; ++a)
-      r.F[a] = (twist_d_[6 * r.row + a] - r.twist[a]) * r.D_d[a] + r.e[a] * r.K_d[a];
-    // tau_0 = -D_0 qdot - K_0 (q - q_0)
-    Buffer& q_0 = r.q_0_buf;  // its base rows are reset with the episode
-    for (int i = 0; i < nv; ++i) r.tau_0[i] = r.nD_0[i] * r.v[i] + (r.q[i] - q_0[i]) * r.nK_0[i];
-    // A = M^-1 J^T, M = blockdiag(M_b, M_a)
-    for (int i = 0; i < N_BASE; ++i)
-      for (int a = 0; a < 6; ++a) r.A(i, a) = r.J(a, i) * r.m_b_inv[i];
-    r.M_a = r.data.M.bottomRightCorner(na, na);
-    if (!cholesky(r.llt_a, r.M_a, r.reg)) fail(r, "arm inertia M_a is not positive definite");
-    auto A_arm = r.A.bottomRows(na);
-    A_arm = r.J.rightCols(na).transpose();
-    r.llt_a.solveInPlace(A_arm);
-    if (r.h_identity) {
-      // tau_c = tau_0 + J^T (F - (J M^-1 J^T)^-1 A^T tau_0)
-      r.JA.noalias() = r.J * r.A;
-      if (!cholesky(r.llt_task, r.JA, r.reg)) fail(r, "J M^-1 J^T is not positive definite");
-      r.y.noalias() = r.A.transpose() * r.tau_0;
-      r.llt_task.solveInPlace(r.y);
-      r.y = r.F - r.y;
-      r.tau_c.noalias() = r.J.transpose() * r.y;
+  // One robot's whole-body controller on this tick: MuJoCo state in, actuator commands out.
+  void robot_tick(Robot& r) {
+    auto& s = r.terms;
+    const cocarry::Reference ref{&x_d_[3 * r.row], &R_d_[9 * r.row], &twist_d_[6 * r.row]};
+    double* cmd = r.command.data();
+    if (r.kind == 0) {
+      // MOCA: the terms at the measured state (g only where the compensation uses it).
+      read_joints(r);
+      s.dynamics(r.impedance.comp_mode != 3);
+      const bool saturated = r.impedance.compute(s, ref, cmd + N_BASE);
+      for (int i = 0; i < N_BASE; ++i) cmd[i] = r.impedance.v_b[i];
+      auto count = r.saturated_count.mutable_unchecked<1>();
+      count(r.row) += saturated ? 1 : 0;
+      for (int j = 0; j < s.na; ++j) ctrl_[r.ctrl_arm[j]] = cmd[N_BASE + j];
     } else {
-      r.G = r.h_inv.asDiagonal() * r.A;
-      for (int i = 0; i < N_BASE; ++i) r.MG.row(i) = r.G.row(i) * r.m_b[i];
-      r.MG.bottomRows(na).noalias() = r.M_a * r.G.bottomRows(na);
-      const Mat C = r.h_inv.asDiagonal() * r.MG;
-      const Mat6 AtC = r.A.transpose() * C;
-      if (!cholesky(r.llt_task, AtC, r.reg)) fail(r, "J M^-1 W^-1 M^-1 J^T is not positive definite");
-      Eigen::Matrix<double, 6, 1> rhs = (r.J * r.A) * r.F;
-      rhs -= r.A.transpose() * r.tau_0;
-      r.tau_c.noalias() = C * r.llt_task.solve(rhs);
+      // Kairos: the loop closes on [measured base pose, integrated arm target].
+      double* q_cmd = r.clik.q_cmd;
+      for (int i = 0; i < N_BASE; ++i) q_cmd[i] = qpos_[r.qpos_idx[i]];
+      for (int i = 0; i < s.nv; ++i) s.q[i] = q_cmd[i];
+      r.clik.compute(s, ref, dt_, cmd);
+      for (int j = 0; j < s.na; ++j) ctrl_[r.ctrl_arm[j]] = q_cmd[N_BASE + j];
     }
-    r.tau_c += r.tau_0;
-    // Base admittance, exact zero-order hold; arm torque + compensation, saturated.
-    for (int i = 0; i < N_BASE; ++i) {
-      r.v_b[i] *= r.zoh_a[i];
-      r.v_b[i] += r.zoh_b[i] * r.tau_c[i];
-    }
-    bool saturated = false;
-    for (int j = 0; j < na; ++j) {
-      double tau = r.tau_c[N_BASE + j];
-      if (r.comp_mode == 3) tau += r.data.nle[N_BASE + j];
-      else if (r.comp_mode == 1) tau += r.data.g[N_BASE + j];
-      else if (r.comp_mode == 2) {
-        tau += r.data.nle[N_BASE + j];
-        tau -= r.data.g[N_BASE + j];
-      }
-      if (std::abs(tau) > r.tau_max[j]) saturated = true;
-      r.tau_a[j] = tau;
-    }
-    if (saturated)
-      for (int j = 0; j < na; ++j) r.tau_a[j] = std::max(std::min(r.tau_a[j], r.tau_max[j]), -r.tau_max[j]);
-    auto count = r.saturated_count.mutable_unchecked<1>();
-    count(r.row) += saturated ? 1 : 0;
-    for (int a = 0; a < 6; ++a) r.F_out[a] = r.F[a];
-    for (int i = 0; i < nv; ++i) r.tau_0_out[i] = r.tau_0[i];
-    for (int i = 0; i < N_BASE; ++i) ctrl_[r.ctrl_base[i]] = r.v_b[i];
-    for (int j = 0; j < na; ++j) ctrl_[r.ctrl_arm[j]] = r.tau_a[j];
-  }
-
-  void kairos_tick(Robot& r) {
-    const int nv = r.nv, na = r.na;
-    // Kinematics at the commanded configuration [measured base pose, integrated arm target].
-    for (int i = 0; i < N_BASE; ++i) r.q_cmd[i] = qpos_[r.qpos_idx[i]];
-    for (int i = 0; i < nv; ++i) r.q[i] = r.q_cmd[i];
-    pin::computeJointJacobians(r.model, r.data, r.q);
-    frame_terms(r);
-    // -u = -(xdot_d + K_eff (x_d - x))
-    pose_error(r, r.p, r.R);
-    Eigen::Matrix<double, 6, 1> nu;
-    for (int a = 0; a < 6; ++a) nu[a] = r.e[a] * r.nK_eff[a] - twist_d_[6 * r.row + a];
-    // Damping from the arm's manipulability (Nakamura-Hanafusa law with a floor).
-    r.JA.noalias() = r.J.rightCols(na) * r.J.rightCols(na).transpose();  // J_a J_a^T
-    r.llt_m.compute(r.JA);
-    double w = 0.0;
-    if (r.llt_m.info() == Eigen::Success) {
-      w = 1.0;  // det(U^T U) = prod(diag(U))^2, so sqrt(det) = |prod(diag(U))|
-      const auto& U = r.llt_m.matrixLLT();
-      for (int i = 0; i < 6; ++i) w *= U(i, i);
-      w = std::abs(w);
-    }
-    double k = r.k_min;
-    if (w < r.w_0) {
-      const double s = 1.0 - w / r.w_0;
-      k = r.k_min + r.k_0 * s * s;
-    }
-    // P = J^T W_1 J + k^2 W_2, g = -J^T W_1 u
-    r.w1J = r.w_1.asDiagonal() * r.J;
-    r.H.noalias() = r.J.transpose() * r.w1J;
-    r.H.diagonal() += (k * k) * r.w_2;
-    r.g.noalias() = r.w1J.transpose() * nu;
-    for (int i = 0; i < nv; ++i) {
-      const double qs = r.q_cmd[i] * r.inv_dt;
-      double lo = std::max(r.q_min_dt[i] - qs, -r.v_max[i]);
-      double hi = std::min(r.q_max_dt[i] - qs, r.v_max[i]);
-      if (r.guard_bounds) {
-        lo = std::min(lo, r.v_max[i]);
-        hi = std::max(hi, -r.v_max[i]);
-      }
-      r.lb[i] = lo;
-      r.ub[i] = hi;
-    }
-    r.llt_p.compute(r.H);
-    if (r.llt_p.info() != Eigen::Success) fail(r, "CLIK Hessian is not positive definite");
-    bool inside = false;
-    if (r.shortcut) {
-      r.x = -r.g;
-      r.llt_p.solveInPlace(r.x);
-      inside = ((r.x.array() >= r.lb.array()) && (r.x.array() <= r.ub.array())).all();
-    }
-    if (inside) {
-      r.qdot = r.x;
-    } else {
-      // A bound binds: the controller's own ProxQP (+ polish) on this tick's problem.
-      RowMat Hrow = r.H;
-      std::copy(Hrow.data(), Hrow.data() + nv * nv, r.H_buf.data);
-      for (int i = 0; i < nv; ++i) {
-        r.g_buf[i] = r.g[i];
-        r.lb_buf[i] = r.lb[i];
-        r.ub_buf[i] = r.ub[i];
-      }
-      auto x = r.solve_qp(k, w).cast<py::array_t<double>>();
-      for (int i = 0; i < nv; ++i) r.qdot[i] = x.at(i);
-    }
-    if (r.ns_active) {
-      // N qdot_0 with N = I - J^+ J, J^+ = P^-1 J^T W_1
-      for (int i = 0; i < nv; ++i) r.qdot_0[i] = (r.q_0[i] - r.q_cmd[i]) * r.ns_gain[i];
-      const Vec6 Jq = r.J * r.qdot_0;
-      r.rhs.noalias() = r.w1J.transpose() * Jq;
-      r.llt_p.solveInPlace(r.rhs);
-      r.qdot_0 -= r.rhs;
-      r.qdot += r.qdot_0;
-    }
-    for (int i = 0; i < nv; ++i) r.qdot[i] = std::max(std::min(r.qdot[i], r.ub[i]), r.lb[i]);
-    for (int j = 0; j < na; ++j) r.q_cmd[N_BASE + j] += r.qdot[N_BASE + j] * dt_;
-    for (int i = 0; i < N_BASE; ++i) ctrl_[r.ctrl_base[i]] = r.qdot[i];
-    for (int j = 0; j < na; ++j) ctrl_[r.ctrl_arm[j]] = r.q_cmd[N_BASE + j];
-  }
-
-  [[noreturn]] void fail(const Robot& r, const std::string& what) {
-    throw std::runtime_error(r.name + ": " + what + " (non-finite state?)");
+    for (int i = 0; i < N_BASE; ++i) ctrl_[r.ctrl_base[i]] = cmd[i];
   }
 
   // torso target = torso0 + plan_p(t) + lead * plan_v(t) (cocarry_env/human.py and path.py).
@@ -741,6 +525,16 @@ class FastLoop {
 
 PYBIND11_MODULE(_fast_loop, m) {
   m.doc() = "Compiled 1 kHz inner loop of CoCarryEnv (see cocarry_env/fast_loop.py).";
+  // A reference kept for the process's lifetime (released, so never decremented at exit).
+  static py::handle simulation_error =
+      py::object(py::module_::import("cocarry_env.errors").attr("SimulationError")).release();
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const cocarry::SimulationFailure& e) {
+      PyErr_SetString(simulation_error.ptr(), e.what());
+    }
+  });
   py::class_<FastLoop>(m, "FastLoop")
       .def(py::init<std::uintptr_t, std::uintptr_t, std::uintptr_t, py::array, py::array, py::array,
                     double>())

@@ -6,9 +6,11 @@ a hundred small numpy and Pinocchio calls per robot); the compiled loop does the
 with Pinocchio's C++ algorithms and calls ``mj_step`` through MuJoCo's C library.
 
 Same numbers, not a shortcut: the loop evaluates the formulas of
-:mod:`controllers.wbc.impedance`, :mod:`controllers.wbc.clik_qp`,
+:mod:`controllers.wbc.impedance`, :mod:`controllers.wbc.clik_qp` (transcribed into
+``controllers/wbc/kernels.hpp``, MuJoCo-free like the rest of ``controllers/``),
 :mod:`cocarry_env.human` and :mod:`cocarry_env.path` in the same order, on a Pinocchio model
 copied joint by joint from the Python one (itself built from the MJCF in ``assets/``).
+A non-finite robot state raises :class:`~cocarry_env.errors.SimulationError`, as in Python.
 It owns no state: it reads and writes the numpy buffers of the env and of its controllers
 in place (references, base admittance velocity, CLIK arm target, RobotState arrays), so the
 Python objects stay current and either path can run any tick. ProxSuite stays in Python:
