@@ -9,7 +9,7 @@ from make_golden import GOLDEN_OVERRIDES
 
 from cocarry_env import fast_loop
 from cocarry_env.config import EnvConfig
-from cocarry_env.errors import ConfigError, UnknownNameError
+from cocarry_env.errors import ConfigError, SimulationError, UnknownNameError
 from cocarry_env.mocap import MocapConfig, MotionCapture
 from cocarry_env.path import PathConfig
 from cocarry_env.registry import make
@@ -171,3 +171,22 @@ def test_mocap_observe_ticks_equals_observe_each_tick():
         b.observe_ticks(times, v)
         np.testing.assert_array_equal(b.reported_velocity, a.reported_velocity)
         assert b.age == a.age and b.fresh == a.fresh
+
+
+@needs_build
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+@pytest.mark.parametrize("robot", ["moca", "kairos"])
+def test_non_finite_robot_state_ends_the_episode_in_both_loops(backend, robot):
+    # Non-finite joints give non-finite commands; MuJoCo resets the state and the env ends the
+    # episode as diverged. Both loops behave alike (no crash, no silent continuation).
+    env = make("closet", team=robot, backend=backend, settle_time=0.2)
+    env.reset(seed=0)
+    io = env.robots[0]
+    env.data.qpos[io.qpos_idx[0 if robot == "kairos" else 4]] = np.nan
+    try:
+        _, rewards, terms, _, infos = env.step({a: np.zeros(3) for a in env.agents})
+    except SimulationError:
+        pytest.fail("a non-finite state should end the episode, not raise")
+    agent = env.possible_agents[0]
+    assert terms[agent] and infos[agent]["termination_reason"] == "physics_diverged"
+    assert rewards[agent] == 0.0 and env.agents == []
