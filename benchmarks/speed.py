@@ -171,24 +171,50 @@ def reset_times(scenario: str, repeats: int = 20) -> dict[str, float]:
     return {"first_ms": first * 1e3, "repeat_ms": statistics.median(again) * 1e3}
 
 
-def _worker(args: tuple[str, float]) -> float:
-    scenario, seconds = args
-    return run_env(scenario, 100.0, seconds)["steps_per_s"]
+def _scaling_worker(scenario: str, steps: int, barrier, queue) -> None:
+    """One worker of :func:`worker_scaling`: build, settle, wait for the others, then step."""
+    from cocarry_env.registry import make
+    from cocarry_env.rollout import resolve_policies
+
+    env = make(scenario, team=TEAM)
+    obs, _ = env.reset(seed=0)
+    policies = resolve_policies(env, None)
+    barrier.wait()  # every worker is built: the timed part runs concurrently
+    t0 = time.perf_counter()
+    for k in range(steps):
+        if not env.agents:
+            obs, _ = env.reset(seed=k)
+        obs, *_ = env.step({a: policies[a].act(obs[a]) for a in env.agents})
+    queue.put((t0, time.perf_counter(), steps))
 
 
-def worker_scaling(scenario: str, seconds: float) -> dict[str, float]:
-    """Aggregate policy steps/s with 1 and 2 worker processes (one env each)."""
+def worker_scaling(scenario: str, seconds: float, repeats: int = 3) -> dict:
+    """Aggregate policy steps/s with 1 and 2 worker processes (one env each, policy 100 Hz).
+
+    Each worker builds and settles its env first and all start stepping together (a barrier),
+    so the figure is the stepping throughput: all workers' steps over the span from the first
+    start to the last finish (perf_counter is system-wide on Linux).
+    """
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")  # one thread per worker, inherited by the children
     ctx = mp.get_context("spawn")
-    out = {}
-    for workers in (1, 2):
-        with ctx.Pool(workers) as pool:
-            pool.map(_worker, [(scenario, 0.2)] * workers)  # warm up imports and compilation
-            t0 = time.perf_counter()
-            pool.map(_worker, [(scenario, seconds)] * workers)
-            wall = time.perf_counter() - t0
-        out[f"steps_per_s_{workers}"] = workers * seconds * 100.0 / wall  # all workers' steps
-    out["speedup_2_vs_1"] = out["steps_per_s_2"] / out["steps_per_s_1"]
-    return out
+    steps = int(round(seconds * 100.0))
+    rates: dict[int, list[float]] = {1: [], 2: []}
+    for _ in range(repeats):  # interleaved, so slow phases of a shared machine hit both
+        for workers in (1, 2):
+            barrier, queue = ctx.Barrier(workers), ctx.Queue()
+            procs = [ctx.Process(target=_scaling_worker, args=(scenario, steps, barrier, queue))
+                     for _ in range(workers)]
+            for proc in procs:
+                proc.start()
+            results = [queue.get() for _ in procs]
+            for proc in procs:
+                proc.join()
+            span = max(r[1] for r in results) - min(r[0] for r in results)
+            rates[workers].append(sum(r[2] for r in results) / span)
+    ratios = [two / one for one, two in zip(rates[1], rates[2], strict=True)]
+    return {"steps_per_s_1": statistics.median(rates[1]), "steps_per_s_2": statistics.median(rates[2]),
+            "speedup_2_vs_1": statistics.median(ratios), "speedup_runs": _stats(ratios)}
 
 
 def _memory_probe(scenario: str, conn) -> None:
@@ -224,7 +250,7 @@ def _memory_probe_entry(scenario: str, conn) -> None:
     _memory_probe(scenario, conn)
 
 
-def measure(repeats: int = 3, seconds: float = 3.0) -> dict:
+def measure(repeats: int = 3, seconds: float = 3.0, worker_seconds: float = 15.0) -> dict:
     from cocarry_env import fast_loop
 
     result: dict = {"python": sys.version.split()[0], "cpu_count": os.cpu_count(),
@@ -251,7 +277,7 @@ def measure(repeats: int = 3, seconds: float = 3.0) -> dict:
             "tick_over_mj_step_1000hz": statistics.median(tick_1k) / statistics.median(raw),
             "reset": reset_times(scenario),
         }
-    result["workers"] = worker_scaling("straps", seconds)
+    result["workers"] = worker_scaling("straps", worker_seconds, repeats)
     result["memory"] = memory_per_env("straps")
     s = result["scenarios"]["straps"]
     rtf100, rtf1k = s["env_100hz"]["rtf"]["median"], s["env_1000hz"]["rtf"]["median"]
@@ -291,8 +317,9 @@ def print_report(result: dict) -> None:
         r = s["reset"]
         print(f"reset: first {r['first_ms']:.0f} ms (settles), then {r['repeat_ms']:.1f} ms")
     w = result["workers"]
+    runs = w["speedup_runs"]
     print(f"\nworkers: 1 -> {w['steps_per_s_1']:.0f} steps/s, 2 -> {w['steps_per_s_2']:.0f} steps/s "
-          f"({w['speedup_2_vs_1']:.2f}x)")
+          f"({w['speedup_2_vs_1']:.2f}x; runs {runs['min']:.2f}-{runs['max']:.2f}x)")
     mem = result["memory"]
     print(f"memory per env: {mem['env_mb']:.0f} MB (process peak {mem['peak_rss_mb']:.0f} MB)")
     print("\ntargets:")
@@ -305,9 +332,11 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=3, help="runs per figure (median, min, max)")
     parser.add_argument("--seconds", type=float, default=3.0, help="simulated seconds per env run")
+    parser.add_argument("--worker-seconds", type=float, default=15.0,
+                        help="simulated seconds per worker in the 1-vs-2 worker runs")
     parser.add_argument("--out", type=Path, default=Path("results/speed.json"), help="JSON output path")
     args = parser.parse_args(argv)
-    result = measure(args.repeats, args.seconds)
+    result = measure(args.repeats, args.seconds, args.worker_seconds)
     print_report(result)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2))

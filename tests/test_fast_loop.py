@@ -190,3 +190,4 @@ def test_non_finite_robot_state_ends_the_episode_in_both_loops(backend, robot):
     agent = env.possible_agents[0]
     assert terms[agent] and infos[agent]["termination_reason"] == "physics_diverged"
     assert rewards[agent] == 0.0 and env.agents == []
+
