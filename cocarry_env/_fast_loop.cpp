@@ -31,7 +31,8 @@ using cocarry::Vec;
 namespace {
 
 
-// A float64 numpy buffer used in place (never a converted copy).
+// A float64 numpy buffer used in place (never a converted copy). Flat indexing ([]) needs a
+// C-contiguous array; a 2-D array of any layout can be read with at(i, j) (strided = true).
 struct Buffer {
   py::array array;
   double* data = nullptr;
@@ -39,19 +40,21 @@ struct Buffer {
   py::ssize_t stride0 = 0, stride1 = 0;  // in elements
 
   Buffer() = default;
-  Buffer(py::array a, py::ssize_t min_size, const char* name) : array(std::move(a)) {
+  Buffer(py::array a, py::ssize_t min_size, const char* name, bool strided = false)
+      : array(std::move(a)) {
     if (!array.dtype().is(py::dtype::of<double>()))
       throw std::invalid_argument(std::string(name) + ": expected a float64 array");
     if (!array.writeable()) throw std::invalid_argument(std::string(name) + ": array is read-only");
     if (array.size() < min_size)
       throw std::invalid_argument(std::string(name) + ": array too small");
+    const bool c_contiguous = (array.flags() & py::array::c_style) != 0;
+    if (!(strided ? array.ndim() <= 2 : c_contiguous))
+      throw std::invalid_argument(std::string(name) + ": array layout not usable in place");
     data = static_cast<double*>(array.mutable_data());
     size = array.size();
     const auto item = static_cast<py::ssize_t>(sizeof(double));
     stride0 = array.ndim() > 0 ? array.strides(0) / item : 1;
     stride1 = array.ndim() > 1 ? array.strides(1) / item : 1;
-    if (array.ndim() == 1 && stride0 != 1)
-      throw std::invalid_argument(std::string(name) + ": 1-D array must be contiguous");
   }
   double& operator[](py::ssize_t i) { return data[i]; }
   double& at(py::ssize_t i, py::ssize_t j) { return data[i * stride0 + j * stride1]; }
@@ -191,10 +194,10 @@ class FastLoop {
     r.s_q = Buffer(state["q"], nv, "state.q");
     r.s_v = Buffer(state["v"], nv, "state.v");
     r.s_p = Buffer(state["p_world_ee"], 3, "state.p_world_ee");
-    r.s_R = Buffer(state["R_world_ee"], 9, "state.R_world_ee");
+    r.s_R = Buffer(state["R_world_ee"], 9, "state.R_world_ee", true);
     r.s_twist = Buffer(state["twist_ee_world"], 6, "state.twist_ee_world");
-    r.s_J = Buffer(state["J_ee_world"], 6 * nv, "state.J_ee_world");
-    r.s_M = Buffer(state["M"], nv * nv, "state.M");
+    r.s_J = Buffer(state["J_ee_world"], 6 * nv, "state.J_ee_world", true);
+    r.s_M = Buffer(state["M"], nv * nv, "state.M", true);  // a view of Pinocchio's (F-order) M
     r.s_nle = Buffer(state["nle"], nv, "state.nle");
     r.s_g = Buffer(state["g"], nv, "state.g");
     auto hold = [&r, &params](const char* key, py::ssize_t size) {
@@ -221,7 +224,10 @@ class FastLoop {
       law.tau_0_out = hold("tau_0", nv);
       law.q_0 = hold("q_0", nv);
       law.init(nv);
-      r.saturated_count = params["saturated"].cast<py::array_t<long long>>();
+      py::array counts = params["saturated"];
+      if (!counts.dtype().is(py::dtype::of<long long>()) || counts.ndim() != 1 || counts.size() <= r.row)
+        throw std::invalid_argument("saturated: expected the env's int64 counters, one per robot");
+      r.saturated_count = counts;
     } else {
       auto& law = r.clik;
       law.nK_eff = vec(params["nK_eff"]);

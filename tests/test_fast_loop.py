@@ -63,6 +63,7 @@ def test_controller_state_stays_in_the_python_objects():
         else:
             np.testing.assert_allclose(c_cc.arm_position_target, c_py.arm_position_target, atol=1e-12)
     np.testing.assert_allclose(cc.data.ctrl, py.data.ctrl, atol=1e-7)
+    np.testing.assert_array_equal(cc._ctrl_saturated, py._ctrl_saturated)
     np.testing.assert_allclose(cc.data.qpos, py.data.qpos, atol=1e-10)
     for io_py, io_cc in zip(py.robots, cc.robots, strict=True):
         for name in ("q", "v", "p_world_ee", "R_world_ee", "twist_ee_world", "J_ee_world", "M", "nle", "g"):
