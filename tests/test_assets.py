@@ -110,6 +110,7 @@ HAND_COM_Z, GRASP_Z = 0.05, 0.12
 
 # Home intent (model choice, see the q_home comments in the XML files).
 HOME_GRASP = np.array([0.45, 0.0, 0.35])
+UR_HOME_GRASP = np.array([0.60, 0.0, 0.35])
 PANDA_HOME_TILT = np.deg2rad(60.0)  # approach below horizontal; horizontal is out of reach
 
 PANDA_BODIES = [f"link{i}" for i in range(1, 8)]
@@ -503,7 +504,7 @@ def test_ur_home(models: dict[str, mujoco.MjModel]) -> None:
     data = mujoco.MjData(model)
     data.qpos[:] = q
     mujoco.mj_kinematics(model, data)
-    np.testing.assert_allclose(data.site("grasp").xpos, HOME_GRASP, atol=1e-4)
+    np.testing.assert_allclose(data.site("grasp").xpos, UR_HOME_GRASP, atol=1e-4)
     r = data.site("grasp").xmat.reshape(3, 3)
     np.testing.assert_allclose(r[:, 2], [1, 0, 0], atol=1e-4)  # approach: horizontal, +x
     np.testing.assert_allclose(r[:, 0], [0, 0, 1], atol=1e-4)  # hand x: up

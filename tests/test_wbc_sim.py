@@ -66,5 +66,6 @@ def test_tracks_a_moving_reference(robot, axis):
     assert cross < limit, cross
     if axis < 2:  # horizontal motion: the base carries a good part of it (the paper's weights)
         assert abs(base_motion[axis]) > 0.1 * SPEED * 2.0, base_motion
-    else:  # vertical motion can only be the arm's
-        assert np.linalg.norm(base_motion[:2]) < 0.05
+    else:  # vertical motion is the arm's; the base only re-centres it a little (Kairos's
+        # posture task in the null space lets the base move the arm back toward home)
+        assert np.linalg.norm(base_motion[:2]) < 0.25 * SPEED * 2.0, base_motion

@@ -168,13 +168,16 @@
   </sensor>
 
   <custom>
-    <!-- Elbow-up home, from IK: grasp site at (0.45, 0, 0.35) m in ur_base, hand z (approach)
+    <!-- Elbow-up home, from IK: grasp site at (0.60, 0, 0.35) m in ur_base, hand z (approach)
          horizontal along +x, hand x up (+z), hand y = -y. With the approach along +x the 0.174 m
-         wrist offset d4 turns the arm plane 55 deg (shoulder_pan = 0.954) and wrist_2 = -0.617;
-         the point is close to the base, so the elbow is folded (-2.42 rad), upper arm 0.45 rad
-         back from vertical. Of the 4 shapes the IK gives, this is elbow-up with the largest
-         manipulability (the other elbow-up shape is its mirror, shoulder_pan = 2.187). -->
-    <numeric name="q_home" data="0.954253 -1.122364 -2.42454 -2.736282 -0.616543 1.570796"/>
+         wrist offset d4 turns the arm plane (shoulder_pan = 0.500, wrist_2 = -1.071); elbow
+         -2.10 rad. The grasp point is 0.60 m out: at 0.45 m (the first choice) the elbow was
+         folded to -2.42 rad, the manipulability sqrt(det(J J^T)) was 0.008 (below the CLIK's
+         damping threshold 0.02; here 0.042) and the closet's 0.2 m down move drove the elbow
+         onto its -pi limit. From this home a grasp 0.2 m lower needs elbow -2.40 rad and 0.4 m
+         higher -1.07 rad (singular at 0). Of the IK's shapes, elbow-up with the largest
+         manipulability. -->
+    <numeric name="q_home" data="0.499695 -1.597272 -2.097305 -2.588609 -1.071101 1.570796"/>
     <!-- Joint speed limits [rad/s]: 120 deg/s (base, shoulder), 180 deg/s (elbow, wrists), UR16e
          user manual as copied in the ROS2 description's joint_limits.yaml. -->
     <numeric name="v_max" data="2.0943951023931953 2.0943951023931953 3.141592653589793 3.141592653589793 3.141592653589793 3.141592653589793"/>
