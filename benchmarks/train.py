@@ -111,6 +111,8 @@ class TrainConfig:
         path: ``"full"``, ``"short"`` or ``"tiny"`` (:func:`path_config`).
         settle_time: settling at reset [s]; None keeps the env's default
             (``EnvConfig.settle_time``).
+        smoothness_weight: the reward's action-change weight [s/m]
+            (``RewardConfig.smoothness_weight``; 0: the paper's terms only).
         randomise: draw the bench's per-seed variation for every episode.
         normalize: VecNormalize observations and rewards.
         seed: seeds the model, the envs and the randomisation.
@@ -138,6 +140,7 @@ class TrainConfig:
     policy_hz: float = 100.0
     path: str = "full"
     settle_time: float | None = None
+    smoothness_weight: float = 0.0
     randomise: bool = True
     normalize: bool = True
     seed: int = 0
@@ -176,6 +179,9 @@ class TrainConfig:
             object.__setattr__(self, "learner", learner)
         else:
             object.__setattr__(self, "learner", None)
+        w = self.smoothness_weight
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not (math.isfinite(w) and w >= 0):
+            raise ConfigError(f"TrainConfig.smoothness_weight must be finite and >= 0 [s/m], got {w!r}")
         for name in ("n_envs", "timesteps", "checkpoint_every", "batch_size", "n_steps",
                      "n_epochs", "buffer_size", "torch_threads"):
             value = getattr(self, name)
@@ -215,6 +221,10 @@ class TrainConfig:
             overrides["human"] = HumanConfig(path=path)
         if self.settle_time is not None:
             overrides["settle_time"] = float(self.settle_time)
+        if self.smoothness_weight:
+            from cocarry_env.config import RewardConfig
+
+            overrides["reward"] = RewardConfig(smoothness_weight=float(self.smoothness_weight))
         return overrides
 
     def env_spec(self, *, randomise: bool | None = None):
@@ -846,6 +856,8 @@ def parser() -> argparse.ArgumentParser:
                        help="same as --path tiny (the path of cocarry-bench --smoke)")
     p.add_argument("--settle-time", type=float, default=None,
                    help="settling at reset [s] (default: the env's EnvConfig.settle_time)")
+    p.add_argument("--smoothness-weight", type=float, default=d.smoothness_weight,
+                   help="reward weight on ||v_d(t) - v_d(t - dt)|| [s/m] (default: %(default)s)")
     p.add_argument("--no-randomise", action="store_true",
                    help="train on the nominal scenario (default: every episode draws the "
                         "bench's pace, mass, slack and motion-capture noise variation)")
@@ -885,7 +897,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     return TrainConfig(
         algo=args.algo, mode=args.mode, learner=args.learner, residual=args.residual,
         scenario=args.scenario, team=args.team, policy_hz=args.policy_hz, path=args.path,
-        settle_time=args.settle_time, randomise=not args.no_randomise,
+        settle_time=args.settle_time, smoothness_weight=args.smoothness_weight,
+        randomise=not args.no_randomise,
         normalize=not args.no_normalize, seed=args.seed, n_envs=args.n_envs,
         timesteps=args.timesteps, checkpoint_every=args.checkpoint_every,
         time_limit=args.time_limit, learning_rate=args.learning_rate, gamma=args.gamma,

@@ -50,7 +50,7 @@ from controllers.policies import V_D_LIMIT, ACIPolicy
 
 # Which env info entries travel back from a worker: the reward parts and why an episode
 # ended. The rest (positions, forces, labels) would only cost pipe bandwidth.
-INFO_KEYS: tuple[str, ...] = ("reward_alignment", "reward_force", "termination_reason",
+INFO_KEYS: tuple[str, ...] = ("reward_alignment", "reward_force", "reward_smoothness", "termination_reason",
                               "actions_clipped")
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 

@@ -234,19 +234,25 @@ BACKENDS: tuple[str, ...] = ("auto", "compiled", "python")
 
 @dataclass(frozen=True, kw_only=True)
 class RewardConfig:
-    """Per-agent reward ``-alignment_weight ||R(t)|| - force_weight ||f_human||`` (Eq. 5).
+    """Per-agent reward ``-alignment_weight ||R(t)|| - force_weight ||f_human||`` (Eq. 5)
+    ``- smoothness_weight ||v_d(t) - v_d(t - dt)||``.
 
     Attributes:
         alignment_weight: [1/m] weight of the alignment deviation.
         force_weight: [1/N] weight of the human's interaction force (shared by all agents).
+        smoothness_weight: [s/m] weight of the change of the agent's action ``v_d`` since the
+            previous policy step (0 by default: the paper's terms only). A learned policy
+            that is not asked to be smooth may chatter (seen with PPO: +-0.15 m/s ripple).
     """
 
     alignment_weight: float = 1.0
     force_weight: float = 0.01
+    smoothness_weight: float = 0.0
 
     def __post_init__(self) -> None:
         _non_negative("RewardConfig", "alignment_weight", self.alignment_weight)
         _non_negative("RewardConfig", "force_weight", self.force_weight)
+        _non_negative("RewardConfig", "smoothness_weight", self.smoothness_weight)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -14,7 +14,9 @@ nothing of the other robots). The default policy of every agent is ACI
 (:func:`default_policies`); :func:`cocarry_env.rollout.rollout` runs any mix.
 
 Rewards: ``-w_a ||R(t)|| - w_f ||f_human||`` per agent (Eq. 5's deviation and the human's
-effort), the parts under ``reward_alignment`` and ``reward_force`` in infos. Termination: the
+effort), the parts under ``reward_alignment`` and ``reward_force`` in infos; with
+``RewardConfig.smoothness_weight`` > 0 also ``-w_s ||v_d(t) - v_d(t - dt)||``
+(``reward_smoothness``). Termination: the
 object dropped or the physics diverged (``termination_reason`` in infos); truncation: the
 human's path is over.
 """
@@ -149,6 +151,7 @@ class CoCarryEnv(ParallelEnv):
         self._obs = np.zeros((n, OBS_SIZE))
         self._obs_buf = np.zeros((n, OBS_SIZE))
         self._v_d = np.zeros((n, 3))
+        self._v_d_prev = np.zeros((n, 3))  # last step's v_d (the smoothness reward)
         self._x_d = np.zeros((n, 3))
         self._R_d = np.zeros((n, 3, 3))
         self._twist_d = np.zeros((n, 6))
@@ -256,6 +259,7 @@ class CoCarryEnv(ParallelEnv):
         self._limit_counts[:] = 0
         self._sat_seen[:] = 0
         self._v_d[:] = 0.0
+        self._v_d_prev[:] = 0.0
         for i, (io, ctrl) in enumerate(zip(self.robots, self.controllers, strict=True)):
             self._reset_controller(io, ctrl, from_servo_targets=True)
             self._adm[i].reset()
@@ -393,6 +397,7 @@ class CoCarryEnv(ParallelEnv):
     def step(self, actions: dict[str, np.ndarray]):
         if not self.agents:
             raise ActionError("step() called on a finished episode; call reset() first")
+        self._v_d_prev[:] = self._v_d
         self._read_actions(actions)
         cfg = self.config
         d, m = self.data, self.model
@@ -437,12 +442,18 @@ class CoCarryEnv(ParallelEnv):
         rewards, infos = {}, {}
         align = np.linalg.norm(self._obs[:, _OFFSET], axis=1)
         f_h = float(np.linalg.norm(self._f_human))
+        w_smooth = cfg.smoothness_weight
         for i, agent in enumerate(self.agents):
             r_align = -cfg.alignment_weight * float(align[i])
             r_force = -cfg.force_weight * f_h
-            rewards[agent] = r_align + r_force if reason != "physics_diverged" else 0.0
-            infos[agent] = self._info(i, {"reward_alignment": r_align, "reward_force": r_force,
-                                          "termination_reason": reason})
+            parts = {"reward_alignment": r_align, "reward_force": r_force}
+            reward = r_align + r_force
+            if w_smooth > 0.0:
+                dv = self._v_d[i] - self._v_d_prev[i]
+                parts["reward_smoothness"] = r_smooth = -w_smooth * math.sqrt(float(dv.dot(dv)))
+                reward += r_smooth
+            rewards[agent] = reward if reason != "physics_diverged" else 0.0
+            infos[agent] = self._info(i, {**parts, "termination_reason": reason})
         return rewards, infos
 
     def _read_actions(self, actions: dict[str, np.ndarray]) -> None:

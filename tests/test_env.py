@@ -213,3 +213,30 @@ def test_limit_violations_are_counted_in_infos():
     # The yank travels through the closet to MOCA too; every kind is reported for every robot.
     assert set(infos["moca_0"]["limit_violations"]) == {"joint_position", "joint_velocity",
                                                         "actuator_force", "ee_speed"}
+
+
+def test_reward_is_the_configured_sum_of_its_parts():
+    from cocarry_env.config import RewardConfig
+
+    env = make("closet", team="moca,kairos", settle_time=0.2,
+               reward=RewardConfig(alignment_weight=2.0, force_weight=0.05, smoothness_weight=3.0))
+    env.reset(seed=0)
+    actions = [{a: np.full(3, 0.02) for a in env.agents},
+               {a: np.array([0.05, -0.01, 0.0]) for a in env.agents}]
+    prev = {a: np.zeros(3) for a in env.agents}
+    for act in actions:
+        obs, rewards, _, _, infos = env.step(act)
+        for a in env.agents:
+            offset = np.linalg.norm(obs[a][OBS_SLICES["offset_ee_human"]])
+            f_h = np.linalg.norm(infos[a]["f_human"])
+            smooth = np.linalg.norm(act[a] - prev[a])
+            assert infos[a]["reward_alignment"] == pytest.approx(-2.0 * offset, rel=1e-12)
+            assert infos[a]["reward_force"] == pytest.approx(-0.05 * f_h, rel=1e-12)
+            assert infos[a]["reward_smoothness"] == pytest.approx(-3.0 * smooth, rel=1e-12)
+            assert rewards[a] == pytest.approx(-2.0 * offset - 0.05 * f_h - 3.0 * smooth, rel=1e-12)
+        prev = act
+    default = make("closet", team="moca", settle_time=0.2)
+    default.reset(seed=0)
+    assert "reward_smoothness" not in default.step({"moca_0": np.zeros(3)})[4]["moca_0"]
+    with pytest.raises(ConfigError, match="smoothness_weight"):
+        RewardConfig(smoothness_weight=-1.0)

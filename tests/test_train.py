@@ -235,6 +235,10 @@ def test_train_config_validates_fields():
         train.TrainConfig(n_envs=0)
     with pytest.raises(UnknownNameError, match="path"):
         train.TrainConfig(path="long")
+    with pytest.raises(ConfigError, match="smoothness_weight"):
+        train.TrainConfig(smoothness_weight=-0.1)
+    assert train.TrainConfig(smoothness_weight=0.5).env_overrides()["reward"].smoothness_weight == 0.5
+    assert "reward" not in train.TrainConfig().env_overrides()  # the paper's reward by default
     assert train.TrainConfig().learner == "moca_0"
     assert train.TrainConfig(mode="shared").learner is None
     assert train.TrainConfig(residual=True).hyperparameters()["policy_kwargs"]["log_std_init"] == -2.0
