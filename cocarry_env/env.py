@@ -313,8 +313,11 @@ class CoCarryEnv(ParallelEnv):
         m.body_mass[self._obj_body] = mass
         m.body_inertia[self._obj_body] = nom["object_inertia"] * (mass / nom["object_mass"])
         # Derived constants (body_invweight0 ...) follow the mass; stale ones destabilised
-        # settles at large mass changes.
+        # settles at large mass changes. mj_setConst also resets every weld's relative pose to
+        # the one at qpos0, which would undo the grasps: keep the grasp poses.
+        grasp_poses = m.eq_data.copy()
         mujoco.mj_setConst(m, self.data)
+        m.eq_data[:] = grasp_poses
         if mocap_cfg is not self.mocap.config:
             self.mocap = MotionCapture(mocap_cfg, physics_dt=self.physics_dt)
         if path_cfg is not self.human.path.config:

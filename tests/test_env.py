@@ -240,3 +240,18 @@ def test_reward_is_the_configured_sum_of_its_parts():
     assert "reward_smoothness" not in default.step({"moca_0": np.zeros(3)})[4]["moca_0"]
     with pytest.raises(ConfigError, match="smoothness_weight"):
         RewardConfig(smoothness_weight=-1.0)
+
+
+@pytest.mark.parametrize("scenario", ["closet", "straps"])
+def test_reset_after_an_episode_restores_the_settled_start(scenario):
+    # Regression: mj_setConst (run at every reset for the mass option) reset the welds'
+    # relative poses to qpos0, so a reset that restored a cached settled state started with
+    # the grasps torn apart (13 kN at the wrists) while a fresh settle looked fine.
+    env = make(scenario, team="moca,kairos", settle_time=0.3)
+    first, _ = env.reset(seed=0, options={"object_mass": 6.5 if scenario == "closet" else 12.5})
+    for _ in range(50):
+        env.step({a: np.array([-0.1, 0.05, 0.0]) for a in env.agents})
+    again, _ = env.reset(seed=0, options={"object_mass": 6.5 if scenario == "closet" else 12.5})
+    for a in env.possible_agents:
+        np.testing.assert_allclose(again[a], first[a], atol=1e-9)
+        assert np.linalg.norm(again[a][OBS_SLICES["f_ee_world"]]) < 1.0
