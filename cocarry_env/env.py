@@ -192,6 +192,10 @@ class CoCarryEnv(ParallelEnv):
         self._limit_counts = np.zeros((n, 4), dtype=int)
         self._sat_seen = np.zeros(n, dtype=int)
         self._limit_tables_cached = self._limit_tables()
+        self._ee_twists = np.zeros((n, 3))
+        # Views into MjData read every policy step (MjData's arrays never move).
+        self._warning_numbers = self.data.warning.number
+        self._qacc = self.data.qacc
         self._fast = self._build_fast_loop()
         self._tick_times = np.zeros(self._n_sub)
         self._tick_v_h = np.zeros((self._n_sub, 3))
@@ -443,9 +447,12 @@ class CoCarryEnv(ParallelEnv):
     def _rewards_and_infos(self, reason: str | None) -> tuple[dict[str, float], dict[str, dict]]:
         cfg = self.config.reward
         rewards, infos = {}, {}
-        align = np.linalg.norm(self._obs[:, _OFFSET], axis=1)
-        f_h = float(np.linalg.norm(self._f_human))
+        offsets = self._obs[:, _OFFSET]
+        align = np.sqrt(np.add.reduce(offsets * offsets, axis=1))
+        f = self._f_human
+        f_h = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
         w_smooth = cfg.smoothness_weight
+        label, peaks = self.human.path.label(self.time), self.safety.peaks
         for i, agent in enumerate(self.agents):
             r_align = -cfg.alignment_weight * float(align[i])
             r_force = -cfg.force_weight * f_h
@@ -456,7 +463,7 @@ class CoCarryEnv(ParallelEnv):
                 parts["reward_smoothness"] = r_smooth = -w_smooth * math.sqrt(float(dv.dot(dv)))
                 reward += r_smooth
             rewards[agent] = reward if reason != "physics_diverged" else 0.0
-            infos[agent] = self._info(i, {**parts, "termination_reason": reason})
+            infos[agent] = self._info(i, {**parts, "termination_reason": reason}, label, peaks)
         return rewards, infos
 
     def _read_actions(self, actions: dict[str, np.ndarray]) -> None:
@@ -469,21 +476,25 @@ class CoCarryEnv(ParallelEnv):
             if agent not in actions:
                 raise ActionError(f"action for agent {agent!r} is missing; every live agent needs one")
             space = self._act_spaces[agent]
-            raw = np.asarray(actions[agent])
-            if raw.dtype.kind not in "biuf":  # complex, strings, objects: no velocity
-                raise ActionError(f"action for {agent!r} must be real numbers of shape {space.shape}, "
-                                  f"got dtype {raw.dtype}")
-            try:
-                a = raw.astype(float)
-            except (TypeError, ValueError, OverflowError):
-                raise ActionError(
-                    f"action for {agent!r} must be real numbers of shape {space.shape}") from None
-            if a.shape != space.shape:
-                raise ActionError(f"action for {agent!r} has shape {a.shape}, expected {space.shape}")
-            if not np.isfinite(a).all():
+            a = actions[agent]
+            # The common case (a float64 array of the right shape, as policies return) skips
+            # the conversions; everything else is converted and checked.
+            if not (type(a) is np.ndarray and a.dtype == np.float64 and a.shape == space.shape):
+                raw = np.asarray(a)
+                if raw.dtype.kind not in "biuf":  # complex, strings, objects: no velocity
+                    raise ActionError(f"action for {agent!r} must be real numbers of shape {space.shape}, "
+                                      f"got dtype {raw.dtype}")
+                try:
+                    a = raw.astype(float)
+                except (TypeError, ValueError, OverflowError):
+                    raise ActionError(
+                        f"action for {agent!r} must be real numbers of shape {space.shape}") from None
+                if a.shape != space.shape:
+                    raise ActionError(f"action for {agent!r} has shape {a.shape}, expected {space.shape}")
+            if not np.logical_and.reduce(np.isfinite(a)):
                 raise ActionError(f"action for {agent!r} is not finite: {a.tolist()} (shape {space.shape})")
             clipped = np.clip(a, space.low, space.high)
-            if (clipped != a).any():
+            if not np.array_equal(clipped, a):
                 self._clipped[i] += 1
             if self.config.action_mode == "twist":
                 self._v_d[i] = clipped
@@ -513,10 +524,10 @@ class CoCarryEnv(ParallelEnv):
                 io.set_arm_command(d, cmd.arm_position_target)
 
     def _divergence(self) -> str | None:
-        d = self.data
-        if (d.warning.number[_DIVERGENCE_INDEX] != self._warnings).any():
+        numbers = self._warning_numbers[_DIVERGENCE_INDEX]
+        if not np.array_equal(numbers, self._warnings):
             return "physics_diverged"
-        if not np.isfinite(d.qacc).all():
+        if not np.logical_and.reduce(np.isfinite(self._qacc)):
             return "physics_diverged"
         return None
 
@@ -571,38 +582,56 @@ class CoCarryEnv(ParallelEnv):
             self._obs_clipped += changed
             obs[:] = clipped
 
-    def _limit_tables(self) -> list[tuple[np.ndarray, ...]]:
-        """Per robot: position bounds and speed limits with their tolerances, and the indices
-        and force limits of its force-limited actuators (fixed for the model)."""
-        m, tables = self.model, []
-        for io, acts in zip(self.robots, self._act_idx, strict=True):
-            rm = io.model
-            limited = acts[m.actuator_forcelimited[acts].astype(bool)]
-            tables.append((rm.q_min - 1e-6, rm.q_max + 1e-6, rm.v_max * (1 + 1e-6), limited,
-                           m.actuator_forcerange[limited, 1] * (1 - 1e-9)))
-        return tables
+    def _limit_tables(self) -> dict[str, np.ndarray]:
+        """All robots' limits side by side (fixed for the model): joint position bounds and
+        speed limits with their tolerances, and the force limits of the force-limited
+        actuators, with the offsets where each robot's entries start."""
+        m = self.model
+        qpos = np.concatenate([io.qpos_idx for io in self.robots])
+        qvel = np.concatenate([io.qvel_idx for io in self.robots])
+        limited = [acts[m.actuator_forcelimited[acts].astype(bool)] for acts in self._act_idx]
+        return {
+            "qpos": qpos, "qvel": qvel,
+            "q_lo": np.concatenate([io.model.q_min - 1e-6 for io in self.robots]),
+            "q_hi": np.concatenate([io.model.q_max + 1e-6 for io in self.robots]),
+            "v_hi": np.concatenate([io.model.v_max * (1 + 1e-6) for io in self.robots]),
+            "joint_robot": np.concatenate([np.full(len(io.qpos_idx), i) for i, io in enumerate(self.robots)]),
+            "act": np.concatenate(limited),
+            "f_hi": np.concatenate([m.actuator_forcerange[acts, 1] * (1 - 1e-9) for acts in limited]),
+            "act_robot": np.concatenate([np.full(len(acts), i) for i, acts in enumerate(limited)]),
+        }
 
     def _count_limits(self) -> None:
         """Count (per policy step) the limits that were or would have been exceeded."""
-        force = self.data.actuator_force
+        # Every robot at once: a handful of numpy calls per step, not a handful per robot.
+        t, d, n = self._limit_tables_cached, self.data, len(self.robots)
+        q, v = d.qpos[t["qpos"]], d.qvel[t["qvel"]]
+
+        def per_robot(flags: np.ndarray, robot: np.ndarray) -> np.ndarray:  # any() per robot
+            return np.bincount(robot, weights=flags, minlength=n) > 0
+
+        over_q = per_robot((q < t["q_lo"]) | (q > t["q_hi"]), t["joint_robot"])
+        over_v = per_robot(np.abs(v) > t["v_hi"], t["joint_robot"])
+        at_force = per_robot(np.abs(d.actuator_force[t["act"]]) >= t["f_hi"], t["act_robot"])
+        torque_clipped = self._ctrl_saturated != self._sat_seen  # MOCA's clip to tau_max
+        self._sat_seen[:] = self._ctrl_saturated
+        tw = self._ee_twists
         for i, io in enumerate(self.robots):
-            q_lo, q_hi, v_hi, limited, f_hi = self._limit_tables_cached[i]
-            state = io.state
-            q = state.q
-            counts = self._limit_counts[i]
-            counts[0] += bool((q < q_lo).any() or (q > q_hi).any())
-            counts[1] += bool((np.abs(state.v) > v_hi).any())
-            torque_clipped = self._ctrl_saturated[i] != self._sat_seen[i]  # MOCA's clip to tau_max
-            self._sat_seen[i] = self._ctrl_saturated[i]
-            counts[2] += bool((np.abs(force[limited]) >= f_hi).any()) or torque_clipped
-            t = state.twist_ee_world
-            counts[3] += bool(math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2]) > _EE_SPEED_LIMIT)
+            tw[i] = io.state.twist_ee_world[:3]
+        fast = np.add.reduce(tw * tw, axis=1) > _EE_SPEED_LIMIT * _EE_SPEED_LIMIT
+        counts = self._limit_counts
+        counts[:, 0] += over_q
+        counts[:, 1] += over_v
+        counts[:, 2] += at_force | torque_clipped
+        counts[:, 3] += fast
 
     def _observations(self) -> dict[str, np.ndarray]:
         return {a: self._obs[i].copy() for i, a in enumerate(self.possible_agents) if a in self.agents}
 
-    def _info(self, i: int, extra: dict[str, Any]) -> dict[str, Any]:
-        label = self.human.path.label(self.time)
+    def _info(self, i: int, extra: dict[str, Any], label: int | None = None,
+              peaks: dict[str, float] | None = None) -> dict[str, Any]:
+        # label and peaks are the same for every agent: step() computes them once.
+        label = self.human.path.label(self.time) if label is None else label
         info = {
             "time": self.time,
             "v_adm": self._adm[i].v_adm.copy(),  # Eq. 1 on this wrist force, whatever the policy
@@ -621,7 +650,7 @@ class CoCarryEnv(ParallelEnv):
             "f_human_regions_total": self._f_regions_total.copy(),
             # Only the object collides (with the floor), so any contact is the object landing.
             "object_on_floor": bool(self.data.ncon > 0),
-            "safety_peaks": self.safety.peaks,
+            "safety_peaks": self.safety.peaks if peaks is None else dict(peaks),
             "safety_events": len(self.safety.events),
             "wrist_saturated_samples": self._wrist[i].saturated_samples,
             "wrist_spikes": self._wrist[i].spikes,

@@ -122,14 +122,15 @@ class AdmittanceFilter:
         self._deadband = np.array(self.config.deadband, dtype=float)
         self._use_deadband = bool(np.any(self._deadband > 0.0))
         self._v = np.zeros(3)
-        self._work = np.zeros(3)
-        self._finite = np.zeros(3, dtype=bool)
         # one read-only view handed out forever: callers see the state without copying it
         self._v_out = self._v.view()
         self._v_out.flags.writeable = False
         self._dt_cached: float | None = None
         self._a = np.zeros(3)  # exp(-D dt / M)
         self._b = np.zeros(3)  # (1 - a) / D
+        self._a_f = self._b_f = (0.0, 0.0, 0.0)  # the same as Python floats
+        self._deadband_f = tuple(self._deadband.tolist())
+        self._v_f = (0.0, 0.0, 0.0)  # the state as Python floats (self._v mirrors it)
 
     @property
     def v_adm(self) -> np.ndarray:
@@ -144,11 +145,13 @@ class AdmittanceFilter:
         """
         if v0 is None:
             self._v.fill(0.0)
+            self._v_f = (0.0, 0.0, 0.0)
             return
         v0 = np.asarray(v0, dtype=float)
         if v0.shape != (3,) or not np.all(np.isfinite(v0)):
             raise ControllerInputError(f"v0 must be a finite (3,) velocity [m/s], got {v0!r}")
         self._v[:] = v0
+        self._v_f = tuple(self._v.tolist())
 
     def _coefficients(self, dt: float) -> None:
         if dt != self._dt_cached:
@@ -156,6 +159,7 @@ class AdmittanceFilter:
             np.exp(-self._damping * dt / self._mass, out=self._a)
             np.subtract(1.0, self._a, out=self._b)
             self._b /= self._damping
+            self._a_f, self._b_f = tuple(self._a.tolist()), tuple(self._b.tolist())
             self._dt_cached = dt
 
     def update(self, f: np.ndarray, dt: float) -> np.ndarray:
@@ -175,20 +179,23 @@ class AdmittanceFilter:
         """
         if np.shape(f) != (3,):
             raise ControllerInputError(f"force f must have shape (3,), got {np.shape(f)}")
-        np.isfinite(f, out=self._finite)
-        if not self._finite.all():
+        f0, f1, f2 = float(f[0]), float(f[1]), float(f[2])
+        if not (math.isfinite(f0) and math.isfinite(f1) and math.isfinite(f2)):
             raise ControllerInputError(f"force f must be finite [N], got {np.asarray(f)!r}")
-        self._coefficients(dt)
-        w = self._work
+        if dt != self._dt_cached:
+            self._coefficients(dt)
+        # Per axis v <- a v + b f (with the deadband: b sign(f) max(|f| - deadband, 0)), in
+        # scalars: three numbers are cheaper as Python floats than as numpy calls, and the
+        # operations are the same IEEE ones in the same order.
+        a, b, v = self._a_f, self._b_f, self._v
         if self._use_deadband:
-            # continuous deadband: sign(f) * max(|f| - deadband, 0)
-            np.abs(f, out=w)
-            w -= self._deadband
-            np.maximum(w, 0.0, out=w)
-            np.copysign(w, f, out=w)
-            w *= self._b
+            db = self._deadband_f
+            w0 = math.copysign(max(abs(f0) - db[0], 0.0), f0) * b[0]
+            w1 = math.copysign(max(abs(f1) - db[1], 0.0), f1) * b[1]
+            w2 = math.copysign(max(abs(f2) - db[2], 0.0), f2) * b[2]
         else:
-            np.multiply(self._b, f, out=w)
-        self._v *= self._a
-        self._v += w
+            w0, w1, w2 = b[0] * f0, b[1] * f1, b[2] * f2
+        v0, v1, v2 = self._v_f
+        self._v_f = (v0 * a[0] + w0, v1 * a[1] + w1, v2 * a[2] + w2)
+        v[:] = self._v_f
         return self._v_out
