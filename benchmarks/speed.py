@@ -250,31 +250,41 @@ def _memory_probe_entry(scenario: str, conn) -> None:
     _memory_probe(scenario, conn)
 
 
-def measure(repeats: int = 3, seconds: float = 3.0, worker_seconds: float = 15.0) -> dict:
+def _tick_ratios(runs: list[dict[str, float]], raw: list[float]) -> list[float]:
+    """Full tick (wall time per physics tick, everything included) / raw mj_step, per repeat."""
+    return [1e6 / (e["rtf"] * 1000.0) / r for e, r in zip(runs, raw, strict=True)]
+
+
+def measure(repeats: int = 3, seconds: float = 26.0, worker_seconds: float = 15.0) -> dict:
     from cocarry_env import fast_loop
 
     result: dict = {"python": sys.version.split()[0], "cpu_count": os.cpu_count(),
                     "compiled_loop": fast_loop.available(), "scenarios": {}}
     for scenario in SCENARIOS:
-        raw = [raw_step_us(scenario) for _ in range(repeats)]
-        env100 = [run_env(scenario, 100.0, seconds) for _ in range(repeats)]
-        env1000 = [run_env(scenario, 1000.0, seconds) for _ in range(repeats)]
-        python100 = [run_env(scenario, 100.0, seconds, backend="python") for _ in range(repeats)]
-        breakdown = [tick_breakdown(scenario) for _ in range(repeats)]
+        # Each repeat measures everything back to back, and the ratios are taken within a
+        # repeat: on a shared machine the absolute speed drifts by tens of percent between
+        # minutes, the ratios much less.
+        raw, env100, env1000, python100, breakdown = [], [], [], [], []
+        for _ in range(repeats):
+            raw.append(raw_step_us(scenario))
+            env100.append(run_env(scenario, 100.0, seconds))
+            env1000.append(run_env(scenario, 1000.0, min(seconds, 5.0)))
+            python100.append(run_env(scenario, 100.0, seconds, backend="python"))
+            breakdown.append(tick_breakdown(scenario, seconds))
         parts = {k: _stats([b[k] for b in breakdown]) for k in breakdown[0]}
-        # Full tick [us]: wall time per physics tick, everything included.
-        tick_100 = [1e6 / (e["rtf"] * 1000.0) for e in env100]
-        tick_1k = [1e6 / (e["rtf"] * 1000.0) for e in env1000]
+
+
         result["scenarios"][scenario] = {
+            "seconds_simulated": seconds,
             "raw_mj_step_us": _stats(raw),
             "env_100hz": {k: _stats([e[k] for e in env100]) for k in env100[0]},
             "env_1000hz": {k: _stats([e[k] for e in env1000]) for k in env1000[0]},
             "env_100hz_python_loop": {k: _stats([e[k] for e in python100]) for k in python100[0]},
-            "compiled_over_python_loop": (statistics.median(e["rtf"] for e in env100)
-                                          / statistics.median(e["rtf"] for e in python100)),
+            "compiled_over_python_loop": statistics.median(
+                c["rtf"] / p["rtf"] for c, p in zip(env100, python100, strict=True)),
             "tick_us": parts,
-            "tick_over_mj_step_100hz": statistics.median(tick_100) / statistics.median(raw),
-            "tick_over_mj_step_1000hz": statistics.median(tick_1k) / statistics.median(raw),
+            "tick_over_mj_step_100hz": statistics.median(_tick_ratios(env100, raw)),
+            "tick_over_mj_step_1000hz": statistics.median(_tick_ratios(env1000, raw)),
             "reset": reset_times(scenario),
         }
     result["workers"] = worker_scaling("straps", worker_seconds, repeats)
@@ -331,7 +341,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="cocarry-bench speed", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=3, help="runs per figure (median, min, max)")
-    parser.add_argument("--seconds", type=float, default=3.0, help="simulated seconds per env run")
+    parser.add_argument("--seconds", type=float, default=26.0,
+                        help="simulated seconds per env run (default: about one full path; the "
+                             "policy-at-1-kHz runs take at most 5 s)")
     parser.add_argument("--worker-seconds", type=float, default=15.0,
                         help="simulated seconds per worker in the 1-vs-2 worker runs")
     parser.add_argument("--out", type=Path, default=Path("results/speed.json"), help="JSON output path")
