@@ -15,7 +15,9 @@
 
 #include <algorithm>
 #include <chrono>
+#include <csetjmp>
 #include <cstdint>
+#include <cstdio>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -30,6 +32,21 @@ using cocarry::Vec;
 
 namespace {
 
+// MuJoCo reports a fatal error (an arena overflow, say) through mju_user_error, whose
+// default prints and exits the process; the Python bindings intercept it around their own
+// calls only. While the loop steps, this handler jumps back to guarded_step(), which turns
+// the error into an exception (raised in Python as SimulationError). Only MuJoCo's C frames
+// lie between the two, so no C++ destructor is skipped.
+thread_local std::jmp_buf* g_mujoco_error_jump = nullptr;
+thread_local char g_mujoco_error_message[512];
+
+extern "C" void fast_loop_on_mujoco_error(const char* message) {
+  std::snprintf(g_mujoco_error_message, sizeof g_mujoco_error_message, "%s", message);
+  std::longjmp(*g_mujoco_error_jump, 1);
+}
+
+using ErrorHandler = void (*)(const char*);
+
 
 // A float64 numpy buffer used in place (never a converted copy). Flat indexing ([]) needs a
 // C-contiguous array; a 2-D array of any layout can be read with at(i, j) (strided = true).
@@ -40,8 +57,11 @@ struct Buffer {
   py::ssize_t stride0 = 0, stride1 = 0;  // in elements
 
   Buffer() = default;
-  Buffer(py::array a, py::ssize_t min_size, const char* name, bool strided = false)
-      : array(std::move(a)) {
+  Buffer(const py::object& obj, py::ssize_t min_size, const char* name, bool strided = false) {
+    // A numpy array itself, never a converted copy (writes to a copy would be lost).
+    if (!py::isinstance<py::array>(obj))
+      throw std::invalid_argument(std::string(name) + ": expected a numpy array");
+    array = py::reinterpret_borrow<py::array>(obj);
     if (!array.dtype().is(py::dtype::of<double>()))
       throw std::invalid_argument(std::string(name) + ": expected a float64 array");
     if (!array.writeable()) throw std::invalid_argument(std::string(name) + ": array is read-only");
@@ -150,9 +170,10 @@ struct PathTable {
 
 class FastLoop {
  public:
-  FastLoop(std::uintptr_t mj_step, std::uintptr_t model, std::uintptr_t data, py::array qpos,
-           py::array qvel, py::array ctrl, double physics_dt)
+  FastLoop(std::uintptr_t mj_step, std::uintptr_t error_handler_slot, std::uintptr_t model,
+           std::uintptr_t data, py::object qpos, py::object qvel, py::object ctrl, double physics_dt)
       : mj_step_(reinterpret_cast<void (*)(const void*, void*)>(mj_step)),
+        error_slot_(reinterpret_cast<ErrorHandler*>(error_handler_slot)),
         m_(reinterpret_cast<const void*>(model)),
         d_(reinterpret_cast<void*>(data)),
         qpos_(qpos, 1, "qpos"),
@@ -162,7 +183,7 @@ class FastLoop {
     if (!(physics_dt > 0)) throw std::invalid_argument("physics_dt must be > 0");
   }
 
-  void set_references(py::array x_d, py::array R_d, py::array twist_d, py::array v_d) {
+  void set_references(py::object x_d, py::object R_d, py::object twist_d, py::object v_d) {
     x_d_ = Buffer(x_d, 3, "x_d");
     R_d_ = Buffer(R_d, 9, "R_d");
     twist_d_ = Buffer(twist_d, 6, "twist_d");
@@ -188,8 +209,15 @@ class FastLoop {
     r.ft_adr = io["ft_adr"].cast<int>();
     r.hand_weight = vec(io["hand_weight_world"]);
     r.f_tare = Buffer(io["f_tare_world"], 3, "f_tare_world");
-    if (static_cast<int>(r.qpos_idx.size()) != nv || static_cast<int>(r.ctrl_arm.size()) != na)
+    if (static_cast<int>(r.qpos_idx.size()) != nv || static_cast<int>(r.qvel_idx.size()) != nv ||
+        static_cast<int>(r.ctrl_base.size()) != N_BASE || static_cast<int>(r.ctrl_arm.size()) != na)
       throw std::invalid_argument("fast loop: index lists do not match the model");
+    check_indices(r.qpos_idx, qpos_.size, "qpos_idx");
+    check_indices(r.qvel_idx, qvel_.size, "qvel_idx");
+    check_indices(r.ctrl_base, ctrl_.size, "ctrl_base_idx");
+    check_indices(r.ctrl_arm, ctrl_.size, "ctrl_arm_idx");
+    if (r.row < 0 || 3 * (r.row + 1) > x_d_.size || 9 * (r.row + 1) > R_d_.size)
+      throw std::invalid_argument("fast loop: robot row outside the reference arrays");
     r.command = Vec::Zero(nv);
     r.s_q = Buffer(state["q"], nv, "state.q");
     r.s_v = Buffer(state["v"], nv, "state.v");
@@ -264,6 +292,8 @@ class FastLoop {
   void set_human(py::object torso_act, py::array torso0, py::array lead, py::object vh_idx,
                  py::array vh_weights) {
     torso_act_ = int_list(torso_act);
+    if (torso_act_.size() != 3) throw std::invalid_argument("fast loop: the torso has 3 actuators");
+    check_indices(torso_act_, ctrl_.size, "torso actuators");
     auto t0 = torso0.cast<py::array_t<double>>();
     auto ld = lead.cast<py::array_t<double>>();
     for (int a = 0; a < 3; ++a) {
@@ -275,6 +305,7 @@ class FastLoop {
     vh_w_.assign(w.data(), w.data() + w.size());
     if (vh_idx_.size() != 3 * vh_w_.size())
       throw std::invalid_argument("fast loop: v_h index and weight sizes differ");
+    check_indices(vh_idx_, qvel_.size, "v_h qvel indices");
   }
 
   void set_path(py::object t0, py::object T, py::object moving, py::object start, py::object disp) {
@@ -321,10 +352,10 @@ class FastLoop {
     return out;
   }
 
-  void set_sensors(py::array site_xpos, py::array site_xmat, py::array sensordata,
-                   py::array actuator_force, py::object eff_site, py::object eff_act, py::array hold,
-                   py::array p_h, py::array v_h, py::array f_human, py::array f_regions,
-                   py::array f_regions_total, py::array f_ee) {
+  void set_sensors(py::object site_xpos, py::object site_xmat, py::object sensordata,
+                   py::object actuator_force, py::object eff_site, py::object eff_act, py::object hold,
+                   py::object p_h, py::object v_h, py::object f_human, py::object f_regions,
+                   py::object f_regions_total, py::object f_ee) {
     site_xpos_ = Buffer(site_xpos, 3, "site_xpos");
     site_xmat_ = Buffer(site_xmat, 9, "site_xmat");
     sensordata_ = Buffer(sensordata, 3, "sensordata");
@@ -334,6 +365,8 @@ class FastLoop {
     const auto n_eff = static_cast<py::ssize_t>(eff_site_.size());
     if (n_eff == 0 || static_cast<py::ssize_t>(eff_act_.size()) != 3 * n_eff)
       throw std::invalid_argument("fast loop: attachment sites and actuators differ in number");
+    check_indices(eff_site_, site_xpos_.size / 3, "attachment sites");
+    check_indices(eff_act_, actuator_force_.size, "attachment actuators");
     hold_ = Buffer(hold, 3 * n_eff, "hold");
     p_h_ = Buffer(p_h, 3, "p_h");
     v_h_ = Buffer(v_h, 3, "v_h");
@@ -341,6 +374,11 @@ class FastLoop {
     f_regions_ = Buffer(f_regions, n_eff, "f_regions");
     f_regions_total_ = Buffer(f_regions_total, n_eff, "f_regions_total");
     f_ee_ = Buffer(f_ee, 3 * static_cast<py::ssize_t>(robots_.size()), "f_ee");
+    for (const auto& r : robots_) {
+      if (r.ft_site < 0 || 9 * (r.ft_site + 1) > site_xmat_.size || r.ft_adr < 0 ||
+          r.ft_adr + 3 > sensordata_.size)
+        throw std::invalid_argument("fast loop: wrist sensor index out of range");
+    }
   }
 
   // What env._read_human and RobotIO.wrist_force read, in one call: the human's mean
@@ -381,7 +419,7 @@ class FastLoop {
 
   // n physics ticks from time t: human targets, x_d += v_d dt and the WBCs (twist mode),
   // mj_step, then the true v_h of the tick into v_h_out (n, 3) and its time into times_out.
-  double run(int n, double t, bool twist_mode, py::array times_out, py::array v_h_out) {
+  double run(int n, double t, bool twist_mode, py::object times_out, py::object v_h_out) {
     Buffer times(times_out, n, "times_out"), vh(v_h_out, 3 * static_cast<py::ssize_t>(n), "v_h_out");
     const size_t n_rob = robots_.size();
     for (int k = 0; k < n; ++k) {
@@ -396,7 +434,12 @@ class FastLoop {
         control_tick();
       }
       if (profile_) t0 = Clock::now();
-      mj_step_(m_, d_);
+      if (!guarded_step()) {
+        ticks_ += k;
+        time_reached_ = t;
+        throw cocarry::SimulationFailure(std::string("MuJoCo error in mj_step: ") +
+                                         g_mujoco_error_message);
+      }
       if (profile_) t_physics_ += seconds_since(t0);
       if (profile_) t0 = Clock::now();
       t += dt_;
@@ -405,6 +448,7 @@ class FastLoop {
       if (profile_) t_other_ += seconds_since(t0);
     }
     ticks_ += n;
+    time_reached_ = t;
     return t;
   }
 
@@ -434,7 +478,31 @@ class FastLoop {
 
   int n_robots() const { return static_cast<int>(robots_.size()); }
 
+  // The time after the last completed tick of the last run (also when it raised).
+  double time_reached() const { return time_reached_; }
+
  private:
+  // One mj_step with MuJoCo's fatal errors caught (see fast_loop_on_mujoco_error).
+  bool guarded_step() {
+    std::jmp_buf here;
+    ErrorHandler previous = *error_slot_;
+    g_mujoco_error_jump = &here;
+    *error_slot_ = fast_loop_on_mujoco_error;
+    if (setjmp(here) != 0) {
+      *error_slot_ = previous;
+      return false;
+    }
+    mj_step_(m_, d_);
+    *error_slot_ = previous;
+    return true;
+  }
+
+  static void check_indices(const std::vector<int>& idx, py::ssize_t size, const char* what) {
+    for (int i : idx)
+      if (i < 0 || i >= size)
+        throw std::invalid_argument(std::string("fast loop: ") + what + " index out of range");
+  }
+
   void read_joints(Robot& r) {
     for (int i = 0; i < r.terms.nv; ++i) {
       r.terms.q[i] = qpos_[r.qpos_idx[i]];
@@ -515,6 +583,8 @@ class FastLoop {
   Buffer p_h_, v_h_, f_human_, f_regions_, f_regions_total_, f_ee_;
   std::vector<int> eff_site_, eff_act_;
   void (*mj_step_)(const void*, void*);
+  ErrorHandler* error_slot_;
+  double time_reached_ = 0.0;
   const void* m_;
   void* d_;
   Buffer qpos_, qvel_, ctrl_;
@@ -542,8 +612,9 @@ PYBIND11_MODULE(_fast_loop, m) {
     }
   });
   py::class_<FastLoop>(m, "FastLoop")
-      .def(py::init<std::uintptr_t, std::uintptr_t, std::uintptr_t, py::array, py::array, py::array,
-                    double>())
+      .def(py::init<std::uintptr_t, std::uintptr_t, std::uintptr_t, std::uintptr_t, py::object,
+                    py::object, py::object, double>())
+      .def_property_readonly("time_reached", &FastLoop::time_reached)
       .def("set_references", &FastLoop::set_references)
       .def("add_robot", &FastLoop::add_robot)
       .def("set_human", &FastLoop::set_human)

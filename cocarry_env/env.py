@@ -134,7 +134,9 @@ class CoCarryEnv(ParallelEnv):
         self.physics_dt = scene_cfg.timestep
         self._n_sub = self.config.substeps
         self.robots = [RobotIO(self.model, p.prefix, p.robot_type) for p in self.layout.robots]
-        self.controllers = [make_controller(io) for io in self.robots]
+        # A tuple: the compiled loop is built over these controllers (replace one by building
+        # a new env, or after assigning env.controllers, call reset(): it rebuilds the loop).
+        self.controllers = tuple(make_controller(io) for io in self.robots)
         self.human = Human(self.model, self.layout, scene_cfg.human)
         self.mocap = MotionCapture(self.config.mocap, physics_dt=self.physics_dt)
         self._obj_body = self.model.body(self.layout.object_body).id
@@ -186,7 +188,7 @@ class CoCarryEnv(ParallelEnv):
         self._params: dict[str, Any] = {}
         self._clipped = np.zeros(n, dtype=int)
         self._obs_clipped = np.zeros(n, dtype=int)
-        self._ctrl_saturated = np.zeros(n, dtype=int)
+        self._ctrl_saturated = np.zeros(n, dtype=np.int64)
         # Limit checks at the policy rate: joints beyond their published position or speed
         # limits, actuators at their force limit, end effector above Franka's Cartesian 1.7 m/s.
         self._limit_counts = np.zeros((n, 4), dtype=int)
@@ -196,6 +198,8 @@ class CoCarryEnv(ParallelEnv):
         # Views into MjData read every policy step (MjData's arrays never move).
         self._warning_numbers = self.data.warning.number
         self._qacc = self.data.qacc
+        self._needs_full_reset = False
+        self._fast_parts: tuple = ()
         self._fast = self._build_fast_loop()
         self._tick_times = np.zeros(self._n_sub)
         self._tick_v_h = np.zeros((self._n_sub, 3))
@@ -210,10 +214,34 @@ class CoCarryEnv(ParallelEnv):
                 raise ConfigError(f"backend='compiled' but the compiled loop is not built "
                                   f"({fast_loop.IMPORT_ERROR}); reinstall with a C++ compiler")
             warnings.warn(f"the compiled inner loop is not built ({fast_loop.IMPORT_ERROR}); "
-                          "running the ~5x slower Python loop (EnvConfig(backend='python') "
+                          "running the ~4x slower Python loop (EnvConfig(backend='python') "
                           "silences this)", stacklevel=3)
             return None
-        return fast_loop.build_fast_loop(self)
+        try:
+            loop = fast_loop.build_fast_loop(self)
+        except (ConfigError, ValueError) as exc:  # a robot or controller it has no kernel for
+            if backend == "compiled":
+                raise ConfigError(f"backend='compiled' cannot run this env: {exc}") from None
+            warnings.warn(f"the compiled inner loop cannot run this env ({exc}); running the "
+                          "Python loop", stacklevel=3)
+            return None
+        self._fast_parts = (self.controllers, self.human.path)
+        return loop
+
+    def _sync_fast_loop(self) -> None:
+        """Rebuild the compiled loop if its controllers or the human's path were replaced."""
+        if self._fast is None:
+            return
+        controllers, path = self._fast_parts
+        current = tuple(self.controllers)
+        replaced = len(current) != len(controllers) or any(
+            a is not b for a, b in zip(current, controllers, strict=False))
+        if replaced:
+            self.controllers = current
+            self._fast = self._build_fast_loop()
+        elif self.human.path is not path:
+            fast_loop.set_path(self._fast, self)
+            self._fast_parts = (controllers, self.human.path)
 
     @property
     def backend(self) -> str:
@@ -254,6 +282,10 @@ class CoCarryEnv(ParallelEnv):
                 raise ConfigError(f"seed must be a non-negative integer or None, got {seed!r}")
             self.np_random, _ = seeding.np_random(int(seed))
         self._apply_options(options or {})
+        self._sync_fast_loop()
+        if self._needs_full_reset:  # a MuJoCo error may have left its stack in use
+            mujoco.mj_resetData(self.model, self.data)
+            self._needs_full_reset = False
         self._restore_settled_state()
         self.agents = list(self.possible_agents)
         self.time = 0.0
@@ -327,8 +359,6 @@ class CoCarryEnv(ParallelEnv):
         if path_cfg is not self.human.path.config:
             self.human.path = HumanPath(path_cfg)
             self._episode_len = self.human.path.duration + self.config.end_hold
-            if self._fast is not None:
-                fast_loop.set_path(self._fast, self)
         if noise != self._wrist_faults.noise_std:
             self._wrist_faults = replace(self._nominal_faults, noise_std=noise)
             self._wrist = [WristSensor(self._wrist_faults) for _ in self.robots]
@@ -404,25 +434,34 @@ class CoCarryEnv(ParallelEnv):
     def step(self, actions: dict[str, np.ndarray]):
         if not self.agents:
             raise ActionError("step() called on a finished episode; call reset() first")
-        self._v_d_prev[:] = self._v_d
         self._read_actions(actions)
         cfg = self.config
         d, m = self.data, self.model
         reason = None
-        if self._fast is not None:
-            self.human.write_hold_targets(d)
-            self.time = self._fast.run(self._n_sub, self.time, cfg.action_mode == "twist",
-                                       self._tick_times, self._tick_v_h)
-            self.mocap.observe_ticks(self._tick_times, self._tick_v_h)
-        else:
-            for _ in range(self._n_sub):
-                self.human.before_substep(d, self.time)
-                if cfg.action_mode == "twist":
-                    self._x_d += self._v_d * self.physics_dt
-                    self._control_tick()
-                mujoco.mj_step(m, d)
-                self.time += self.physics_dt
-                self.mocap.observe(self.time, self._true_v_h())
+        try:
+            if self._fast is not None:
+                self.human.write_hold_targets(d)
+                self.time = self._fast.run(self._n_sub, self.time, cfg.action_mode == "twist",
+                                           self._tick_times, self._tick_v_h)
+                self.mocap.observe_ticks(self._tick_times, self._tick_v_h)
+            else:
+                for _ in range(self._n_sub):
+                    self.human.before_substep(d, self.time)
+                    if cfg.action_mode == "twist":
+                        self._x_d += self._v_d * self.physics_dt
+                        self._control_tick()
+                    mujoco.mj_step(m, d)
+                    self.time += self.physics_dt
+                    self.mocap.observe(self.time, self._true_v_h())
+        except (SimulationError, mujoco.FatalError) as exc:
+            # The episode cannot go on from a half-done step: it is over, reset() starts anew.
+            if self._fast is not None:
+                self.time = self._fast.time_reached
+            self.agents = []
+            self._needs_full_reset = True
+            if isinstance(exc, SimulationError):
+                raise
+            raise SimulationError(f"MuJoCo error in mj_step: {exc}") from None
         # MuJoCo's warning counters are cumulative, so one check per policy step catches any
         # divergence within it (MuJoCo has then reset the state: the episode ends here).
         reason = self._divergence()
@@ -472,7 +511,8 @@ class CoCarryEnv(ParallelEnv):
         for agent in actions:
             if agent not in self.agents:
                 raise ActionError(f"unknown agent {agent!r} in actions; agents: {', '.join(self.agents)}")
-        for i, agent in enumerate(self.agents):
+        checked: list[tuple[np.ndarray, bool]] = []
+        for agent in self.agents:
             if agent not in actions:
                 raise ActionError(f"action for agent {agent!r} is missing; every live agent needs one")
             space = self._act_spaces[agent]
@@ -494,8 +534,11 @@ class CoCarryEnv(ParallelEnv):
             if not np.logical_and.reduce(np.isfinite(a)):
                 raise ActionError(f"action for {agent!r} is not finite: {a.tolist()} (shape {space.shape})")
             clipped = np.clip(a, space.low, space.high)
-            if not np.array_equal(clipped, a):
-                self._clipped[i] += 1
+            checked.append((clipped, not np.array_equal(clipped, a)))
+        # Every action is valid: only now does anything change (a bad one changes nothing).
+        self._v_d_prev[:] = self._v_d
+        for i, (clipped, was_clipped) in enumerate(checked):
+            self._clipped[i] += was_clipped
             if self.config.action_mode == "twist":
                 self._v_d[i] = clipped
             else:

@@ -5,12 +5,15 @@ whole-body controller and steps MuJoCo. In Python that costs ~10x a raw ``mj_ste
 a hundred small numpy and Pinocchio calls per robot); the compiled loop does the same work
 with Pinocchio's C++ algorithms and calls ``mj_step`` through MuJoCo's C library.
 
-Same numbers, not a shortcut: the loop evaluates the formulas of
+The same computation, not a shortcut: the loop evaluates the formulas of
 :mod:`controllers.wbc.impedance`, :mod:`controllers.wbc.clik_qp` (transcribed into
 ``controllers/wbc/kernels.hpp``, MuJoCo-free like the rest of ``controllers/``),
 :mod:`cocarry_env.human` and :mod:`cocarry_env.path` in the same order, on a Pinocchio model
-copied joint by joint from the Python one (itself built from the MJCF in ``assets/``).
-A non-finite robot state raises :class:`~cocarry_env.errors.SimulationError`, as in Python.
+copied joint by joint from the Python one (itself built from the MJCF in ``assets/``). The
+numbers agree to round-off (Eigen's Cholesky and products instead of LAPACK's and BLAS's;
+episodes to 1e-9), not bit for bit. A MuJoCo error (it would otherwise end the process:
+the loop calls ``mj_step`` outside the bindings) raises
+:class:`~cocarry_env.errors.SimulationError`, as the env does for the Python loop.
 It owns no state: it reads and writes the numpy buffers of the env and of its controllers
 in place (references, base admittance velocity, CLIK arm target, RobotState arrays), so the
 Python objects stay current and either path can run any tick. ProxSuite stays in Python:
@@ -54,14 +57,17 @@ def available() -> bool:
     return _fast_loop is not None
 
 
-def _mj_step_address() -> int:
-    """Address of ``mj_step`` in the MuJoCo library the Python bindings already loaded."""
+def _mujoco_addresses() -> tuple[int, int]:
+    """Addresses of ``mj_step`` and of the ``mju_user_error`` handler slot in the MuJoCo
+    library the Python bindings already loaded (the loop installs its own handler there while
+    it steps, so a MuJoCo error raises SimulationError instead of ending the process)."""
     pkg = os.path.dirname(mujoco.__file__)
     names = [n for n in os.listdir(pkg) if n.startswith("libmujoco.so")]
     if not names:
         raise ConfigError(f"libmujoco.so not found next to the mujoco bindings in {pkg}")
     lib = ctypes.CDLL(os.path.join(pkg, sorted(names)[-1]))
-    return ctypes.cast(lib.mj_step, ctypes.c_void_p).value
+    slot = ctypes.c_void_p.in_dll(lib, "mju_user_error")
+    return ctypes.cast(lib.mj_step, ctypes.c_void_p).value, ctypes.addressof(slot)
 
 
 def pinocchio_model_spec(model: RobotModel) -> dict:
@@ -106,7 +112,8 @@ def build_fast_loop(env: CoCarryEnv):
     if _fast_loop is None:
         raise ConfigError(f"the compiled loop is not built ({IMPORT_ERROR}); use backend='python'")
     m, d = env.model, env.data
-    loop = _fast_loop.FastLoop(_mj_step_address(), m._address, d._address, d.qpos, d.qvel, d.ctrl,
+    step, error_slot = _mujoco_addresses()
+    loop = _fast_loop.FastLoop(step, error_slot, m._address, d._address, d.qpos, d.qvel, d.ctrl,
                                env.physics_dt)
     loop.set_references(env._x_d, env._R_d, env._twist_d, env._v_d)
     for i, (io, ctrl) in enumerate(zip(env.robots, env.controllers, strict=True)):

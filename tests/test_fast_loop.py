@@ -9,7 +9,7 @@ from make_golden import GOLDEN_OVERRIDES
 
 from cocarry_env import fast_loop
 from cocarry_env.config import EnvConfig
-from cocarry_env.errors import ConfigError, SimulationError, UnknownNameError
+from cocarry_env.errors import ActionError, ConfigError, SimulationError, UnknownNameError
 from cocarry_env.mocap import MocapConfig, MotionCapture
 from cocarry_env.path import PathConfig
 from cocarry_env.registry import make
@@ -192,3 +192,95 @@ def test_non_finite_robot_state_ends_the_episode_in_both_loops(backend, robot):
     assert terms[agent] and infos[agent]["termination_reason"] == "physics_diverged"
     assert rewards[agent] == 0.0 and env.agents == []
 
+
+
+_TOY_XML = """<mujoco><size memory="16K"/><worldbody><geom type="plane" size="5 5 .1"/>
+  <body pos="0 0 .05"><freejoint/><geom type="box" size=".1 .1 .1"/></body>
+  <body pos="0.05 0 .25"><freejoint/><geom type="box" size=".1 .1 .1"/></body>
+  <body pos="0 0.05 .45"><freejoint/><geom type="box" size=".1 .1 .1"/></body>
+  <body><joint type="slide"/><joint type="slide" axis="0 1 0"/><joint type="slide" axis="0 0 1"/>
+  <geom size=".01" contype="0" conaffinity="0"/></body></worldbody>
+  <actuator><motor joint="unnamed_joint_3"/></actuator></mujoco>"""
+
+
+@needs_build
+def test_a_mujoco_error_in_the_loop_raises_instead_of_exiting():
+    # MuJoCo's default error handler ends the process; this model's arena overflows in
+    # mj_step (the bindings raise mujoco.FatalError for it).
+    import mujoco
+
+    xml = _TOY_XML.replace('<motor joint="unnamed_joint_3"/>', "".join(
+        f'<motor joint="j{i}"/>' for i in range(3)))
+    for i in range(3):
+        xml = xml.replace('<joint type="slide"', f'<joint name="j{i}" type="slide"', 1)
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    with pytest.raises(mujoco.FatalError):  # what the bindings do with this model
+        for _ in range(200):
+            mujoco.mj_step(m, d)
+    d = mujoco.MjData(m)
+    step, slot = fast_loop._mujoco_addresses()
+    loop = fast_loop._fast_loop.FastLoop(step, slot, m._address, d._address, d.qpos, d.qvel, d.ctrl,
+                                         m.opt.timestep)
+    loop.set_human([0, 1, 2], np.zeros(3), np.zeros(3), [0, 1, 2], np.ones(1))
+    loop.set_path([0.0], [0.0], [False], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+    times, v_h = np.zeros(200), np.zeros((200, 3))
+    with pytest.raises(SimulationError, match="MuJoCo error in mj_step: mj_stackAlloc"):
+        loop.run(200, 0.0, False, times, v_h)
+    assert 0.0 <= loop.time_reached < 200 * m.opt.timestep  # stopped at the failing tick
+    # MuJoCo's own handler is back: the bindings still raise their FatalError.
+    with pytest.raises(mujoco.FatalError):
+        for _ in range(200):
+            mujoco.mj_step(m, d)
+
+
+@needs_build
+def test_a_failed_step_ends_the_episode_and_reset_recovers():
+    env = make("closet", team="moca,kairos", settle_time=0.2)
+    first, _ = env.reset(seed=0)
+    real = env._fast
+
+    class Failing:  # the compiled loop failing after 3 of its ticks
+        time_reached = 0.003
+
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        def run(self, *args):
+            raise SimulationError("MuJoCo error in mj_step: (test)")
+
+    env._fast = Failing()
+    with pytest.raises(SimulationError, match="test"):
+        env.step({a: np.zeros(3) for a in env.agents})
+    assert env.agents == [] and env.time == pytest.approx(0.003)
+    env._fast = real
+    again, _ = env.reset(seed=0)
+    for a in env.possible_agents:
+        np.testing.assert_allclose(again[a], first[a], atol=1e-9)
+    env.step({a: np.zeros(3) for a in env.agents})
+
+
+@needs_build
+def test_replaced_controllers_are_picked_up_at_reset():
+    from controllers.wbc.impedance import ImpedanceConfig, ImpedanceController
+
+    env = make("closet", team="moca,kairos", settle_time=0.2)
+    env.reset(seed=0)
+    old_loop = env._fast
+    stiff = ImpedanceController(env.robots[0].model, ImpedanceConfig(K_d=(400.0,) * 3 + (30.0,) * 3))
+    env.controllers = (stiff, env.controllers[1])
+    env.reset(seed=0)
+    assert env._fast is not old_loop and env.controllers[0] is stiff
+    for _ in range(5):
+        env.step({a: np.array([0.1, 0.0, 0.0]) for a in env.agents})
+    assert np.abs(stiff.task_force[:3]).max() > 0  # the new controller is the one running
+
+
+def test_a_bad_action_changes_nothing():
+    env = make("closet", team="moca,kairos", settle_time=0.2, backend="python")
+    env.reset(seed=0)
+    env.step({a: np.full(3, 0.05) for a in env.agents})
+    before = env._v_d.copy()
+    with pytest.raises(ActionError):
+        env.step({"moca_0": np.full(3, 0.2), "kairos_1": np.array([np.nan, 0.0, 0.0])})
+    np.testing.assert_array_equal(env._v_d, before)
