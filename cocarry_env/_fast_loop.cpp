@@ -422,7 +422,9 @@ class FastLoop {
   double run(int n, double t, bool twist_mode, py::object times_out, py::object v_h_out) {
     Buffer times(times_out, n, "times_out"), vh(v_h_out, 3 * static_cast<py::ssize_t>(n), "v_h_out");
     const size_t n_rob = robots_.size();
-    for (int k = 0; k < n; ++k) {
+    int k = 0;
+    try {
+    for (; k < n; ++k) {
       auto t0 = profile_ ? Clock::now() : Clock::time_point();
       human_targets(t);
       if (profile_) t_human_ += seconds_since(t0);
@@ -434,18 +436,20 @@ class FastLoop {
         control_tick();
       }
       if (profile_) t0 = Clock::now();
-      if (!guarded_step()) {
-        ticks_ += k;
-        time_reached_ = t;
+      if (!guarded_step())
         throw cocarry::SimulationFailure(std::string("MuJoCo error in mj_step: ") +
                                          g_mujoco_error_message);
-      }
       if (profile_) t_physics_ += seconds_since(t0);
       if (profile_) t0 = Clock::now();
       t += dt_;
       times[k] = t;
       true_v_h(&vh[3 * k]);
       if (profile_) t_other_ += seconds_since(t0);
+    }
+    } catch (...) {  // a controller or MuJoCo failed: say how far the loop got, then re-raise
+      ticks_ += k;
+      time_reached_ = t;
+      throw;
     }
     ticks_ += n;
     time_reached_ = t;

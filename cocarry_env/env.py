@@ -453,15 +453,16 @@ class CoCarryEnv(ParallelEnv):
                     mujoco.mj_step(m, d)
                     self.time += self.physics_dt
                     self.mocap.observe(self.time, self._true_v_h())
-        except (SimulationError, mujoco.FatalError) as exc:
-            # The episode cannot go on from a half-done step: it is over, reset() starts anew.
+        except BaseException as exc:
+            # Whatever stopped it (a MuJoCo error, a failing controller, Ctrl-C), the episode
+            # cannot go on from a half-done step: it is over, and reset() starts anew.
             if self._fast is not None:
                 self.time = self._fast.time_reached
             self.agents = []
             self._needs_full_reset = True
-            if isinstance(exc, SimulationError):
-                raise
-            raise SimulationError(f"MuJoCo error in mj_step: {exc}") from None
+            if isinstance(exc, mujoco.FatalError):
+                raise SimulationError(f"MuJoCo error in mj_step: {exc}") from None
+            raise
         # MuJoCo's warning counters are cumulative, so one check per policy step catches any
         # divergence within it (MuJoCo has then reset the state: the episode ends here).
         reason = self._divergence()

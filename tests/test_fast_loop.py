@@ -284,3 +284,27 @@ def test_a_bad_action_changes_nothing():
     with pytest.raises(ActionError):
         env.step({"moca_0": np.full(3, 0.2), "kairos_1": np.array([np.nan, 0.0, 0.0])})
     np.testing.assert_array_equal(env._v_d, before)
+
+
+@needs_build
+def test_a_controller_failure_mid_step_reports_how_far_the_loop_got():
+    env = make("closet", team="kairos", settle_time=0.2)
+    env.reset(seed=0)
+    ctrl = env.controllers[0]
+    ctrl._v_max[:] = 1e-3  # every tick binds: every tick calls back into ProxQP
+    ctrl._v_max_neg[:] = -1e-3
+    ctrl._set_dt(env.physics_dt)
+    calls = []
+
+    def failing_solver(damping, manipulability):
+        calls.append(1)
+        if len(calls) == 3:
+            raise RuntimeError("solver failed (test)")
+        return np.zeros(ctrl.model.nv)
+
+    ctrl.solve_problem_in_buffers = failing_solver
+    env._fast = fast_loop.build_fast_loop(env)
+    with pytest.raises(RuntimeError, match="solver failed"):
+        env.step({a: np.full(3, 0.3) for a in env.agents})  # moving: the bounds bind at once
+    assert env.agents == []
+    assert env.time == pytest.approx(2 * env.physics_dt)  # two ticks done, the third failed
