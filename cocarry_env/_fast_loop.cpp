@@ -424,28 +424,28 @@ class FastLoop {
     const size_t n_rob = robots_.size();
     int k = 0;
     try {
-    for (; k < n; ++k) {
-      auto t0 = profile_ ? Clock::now() : Clock::time_point();
-      human_targets(t);
-      if (profile_) t_human_ += seconds_since(t0);
-      if (twist_mode) {
-        for (size_t i = 0; i < n_rob; ++i) {
-          const int row = robots_[i].row;
-          for (int a = 0; a < 3; ++a) x_d_[3 * row + a] += v_d_[3 * row + a] * dt_;
+      for (; k < n; ++k) {
+        auto t0 = profile_ ? Clock::now() : Clock::time_point();
+        human_targets(t);
+        if (profile_) t_human_ += seconds_since(t0);
+        if (twist_mode) {
+          for (size_t i = 0; i < n_rob; ++i) {
+            const int row = robots_[i].row;
+            for (int a = 0; a < 3; ++a) x_d_[3 * row + a] += v_d_[3 * row + a] * dt_;
+          }
+          control_tick();
         }
-        control_tick();
+        if (profile_) t0 = Clock::now();
+        if (!guarded_step())
+          throw cocarry::SimulationFailure(std::string("MuJoCo error in mj_step: ") +
+                                           g_mujoco_error_message);
+        if (profile_) t_physics_ += seconds_since(t0);
+        if (profile_) t0 = Clock::now();
+        t += dt_;
+        times[k] = t;
+        true_v_h(&vh[3 * k]);
+        if (profile_) t_other_ += seconds_since(t0);
       }
-      if (profile_) t0 = Clock::now();
-      if (!guarded_step())
-        throw cocarry::SimulationFailure(std::string("MuJoCo error in mj_step: ") +
-                                         g_mujoco_error_message);
-      if (profile_) t_physics_ += seconds_since(t0);
-      if (profile_) t0 = Clock::now();
-      t += dt_;
-      times[k] = t;
-      true_v_h(&vh[3 * k]);
-      if (profile_) t_other_ += seconds_since(t0);
-    }
     } catch (...) {  // a controller or MuJoCo failed: say how far the loop got, then re-raise
       ticks_ += k;
       time_reached_ = t;

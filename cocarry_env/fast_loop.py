@@ -27,6 +27,7 @@ warning), ``"compiled"`` or ``"python"``.
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 from typing import TYPE_CHECKING
 
@@ -57,6 +58,7 @@ def available() -> bool:
     return _fast_loop is not None
 
 
+@functools.cache
 def _mujoco_addresses() -> tuple[int, int]:
     """Addresses of ``mj_step`` and of the ``mju_user_error`` handler slot in the MuJoCo
     library the Python bindings already loaded (the loop installs its own handler there while

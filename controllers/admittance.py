@@ -126,9 +126,8 @@ class AdmittanceFilter:
         self._v_out = self._v.view()
         self._v_out.flags.writeable = False
         self._dt_cached: float | None = None
-        self._a = np.zeros(3)  # exp(-D dt / M)
-        self._b = np.zeros(3)  # (1 - a) / D
-        self._a_f = self._b_f = (0.0, 0.0, 0.0)  # the same as Python floats
+        # exp(-D dt / M) and (1 - a) / D per axis, as Python floats (set for each new dt)
+        self._a_f = self._b_f = (0.0, 0.0, 0.0)
         self._deadband_f = tuple(self._deadband.tolist())
         self._v_f = (0.0, 0.0, 0.0)  # the state as Python floats (self._v mirrors it)
 
@@ -154,13 +153,11 @@ class AdmittanceFilter:
         self._v_f = tuple(self._v.tolist())
 
     def _coefficients(self, dt: float) -> None:
-        if dt != self._dt_cached:
-            dt = check_dt(dt)
-            np.exp(-self._damping * dt / self._mass, out=self._a)
-            np.subtract(1.0, self._a, out=self._b)
-            self._b /= self._damping
-            self._a_f, self._b_f = tuple(self._a.tolist()), tuple(self._b.tolist())
-            self._dt_cached = dt
+        dt = check_dt(dt)
+        a = np.exp(-self._damping * dt / self._mass)
+        b = (1.0 - a) / self._damping
+        self._a_f, self._b_f = tuple(a.tolist()), tuple(b.tolist())
+        self._dt_cached = dt
 
     def update(self, f: np.ndarray, dt: float) -> np.ndarray:
         """Advance the filter by one sample.

@@ -194,13 +194,14 @@ def test_non_finite_robot_state_ends_the_episode_in_both_loops(backend, robot):
 
 
 
+# Three boxes in contact and a 16 KiB arena: mj_step runs out of arena memory.
 _TOY_XML = """<mujoco><size memory="16K"/><worldbody><geom type="plane" size="5 5 .1"/>
   <body pos="0 0 .05"><freejoint/><geom type="box" size=".1 .1 .1"/></body>
   <body pos="0.05 0 .25"><freejoint/><geom type="box" size=".1 .1 .1"/></body>
   <body pos="0 0.05 .45"><freejoint/><geom type="box" size=".1 .1 .1"/></body>
-  <body><joint type="slide"/><joint type="slide" axis="0 1 0"/><joint type="slide" axis="0 0 1"/>
-  <geom size=".01" contype="0" conaffinity="0"/></body></worldbody>
-  <actuator><motor joint="unnamed_joint_3"/></actuator></mujoco>"""
+  <body><joint name="j0" type="slide"/><joint name="j1" type="slide" axis="0 1 0"/>
+  <joint name="j2" type="slide" axis="0 0 1"/><geom size=".01" contype="0" conaffinity="0"/></body>
+  </worldbody><actuator><motor joint="j0"/><motor joint="j1"/><motor joint="j2"/></actuator></mujoco>"""
 
 
 @needs_build
@@ -209,11 +210,7 @@ def test_a_mujoco_error_in_the_loop_raises_instead_of_exiting():
     # mj_step (the bindings raise mujoco.FatalError for it).
     import mujoco
 
-    xml = _TOY_XML.replace('<motor joint="unnamed_joint_3"/>', "".join(
-        f'<motor joint="j{i}"/>' for i in range(3)))
-    for i in range(3):
-        xml = xml.replace('<joint type="slide"', f'<joint name="j{i}" type="slide"', 1)
-    m = mujoco.MjModel.from_xml_string(xml)
+    m = mujoco.MjModel.from_xml_string(_TOY_XML)
     d = mujoco.MjData(m)
     with pytest.raises(mujoco.FatalError):  # what the bindings do with this model
         for _ in range(200):
