@@ -37,7 +37,7 @@ def _extensions() -> list[Pybind11Extension]:
         Pybind11Extension(
             "cocarry_env.loop._fast_loop",
             ["cocarry_env/loop/_fast_loop.cpp"],
-            depends=["controllers/wbc/kernels.hpp"],
+            depends=["controllers/wbc/kernels.hpp", *sorted(str(p) for p in Path("cocarry_env/loop").glob("*.hpp"))],
             include_dirs=include,
             cxx_std=17,
             # Pinocchio's joint variant needs these Boost.MPL limits (its CMake config sets them).
