@@ -33,7 +33,7 @@ from collections import defaultdict
 from collections.abc import Callable
 from pathlib import Path
 
-from benchmarks import options, speed_vector
+from benchmarks import options, speed_scenarios, speed_vector
 from cocarry_env.storage import atomic_write_text
 
 SCENARIOS = ("straps", "closet")
@@ -401,6 +401,8 @@ def print_report(result: dict) -> None:
         print(f"  {k:22s} {v['value']:8.2f}  {'met' if v['met'] else 'NOT met'}")
     if "batched" in result:
         speed_vector.print_report(result["batched"])
+    if "every_scenario" in result:
+        speed_scenarios.print_report(result["every_scenario"])
 
 
 COMMAND = "speed"
@@ -424,6 +426,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                              "(a fifth of it at 1 kHz)")
     parser.add_argument("--ppo-timesteps", type=int, default=8192,
                         help="timed PPO robot steps on each shared VecEnv (after a warm-up rollout)")
+    parser.add_argument("--scenario-seconds", type=float, default=2.0,
+                        help="simulated seconds per copy in the every-scenario table (batched and "
+                             "single env, with and without the sensing faults; 0 skips it)")
+    options.add_scenarios(parser, speed_scenarios.SCENARIO_NAMES,
+                          help="the every-scenario table's scenarios (default: every one)")
+    parser.add_argument("--scenarios-only", action="store_true",
+                        help="measure only the every-scenario table (benchmarks/speed_scenarios.py)")
     options.add_out(parser, Path("results/speed.json"), "JSON output path (default: %(default)s)")
     parser.set_defaults(run=run_command)
     return parser
@@ -431,10 +440,24 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     """Measure every figure of ``args``, print the report and write it as JSON."""
-    batched = None if args.batched_envs < 1 else {
-        "seconds": args.batched_seconds, "n_envs": args.batched_envs, "ppo_timesteps": args.ppo_timesteps}
-    result = measure(args.repeats, args.seconds, args.worker_seconds, batched)
-    print_report(result)
+    from cocarry_env.loop import compiled as fast_loop
+
+    every = (args.scenario_seconds > 0 or args.scenarios_only) and fast_loop.available()
+    names = tuple(args.scenario)
+    if args.scenarios_only:
+        if not every:
+            parser.error("--scenarios-only needs the compiled loop (the batched env runs on it)")
+        result = {"every_scenario": speed_scenarios.measure(args.scenario_seconds or 2.0,
+                                                             max(1, args.batched_envs), names)}
+        speed_scenarios.print_report(result["every_scenario"])
+    else:
+        batched = None if args.batched_envs < 1 else {
+            "seconds": args.batched_seconds, "n_envs": args.batched_envs, "ppo_timesteps": args.ppo_timesteps}
+        result = measure(args.repeats, args.seconds, args.worker_seconds, batched)
+        if every:
+            result["every_scenario"] = speed_scenarios.measure(
+                args.scenario_seconds, max(1, args.batched_envs), names)
+        print_report(result)
     atomic_write_text(args.out, json.dumps(result, indent=2))  # a kill leaves the old file whole
     print(f"\nwrote {args.out}")
     return 0

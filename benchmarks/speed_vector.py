@@ -50,13 +50,16 @@ def _state(env) -> np.ndarray:
     return state
 
 
-def batched_ticks(scenario: str, n_envs: int, threads: int, policy_hz: float, seconds: float) -> dict:
+def batched_ticks(scenario: str, n_envs: int, threads: int, policy_hz: float, seconds: float,
+                  team: str = TEAM, **overrides) -> dict:
     """Ticks/s per thread of the batched env with the compiled ACI on every robot, and the
-    tick over a raw ``mj_step`` of the same (settled) model measured in the same call."""
+    tick over a raw ``mj_step`` of the same (settled) model measured in the same call
+    (``overrides``: :func:`cocarry_env.make`'s, e.g. sensing faults)."""
     from cocarry_env.envs.batched import BatchedCoCarryEnv
     from cocarry_env.loop.builtin_policies import BuiltinPolicies
 
-    batch = BatchedCoCarryEnv(scenario, n_envs, num_threads=threads, team=TEAM, policy_hz=policy_hz)
+    batch = BatchedCoCarryEnv(scenario, n_envs, num_threads=threads, team=team, policy_hz=policy_hz,
+                              **overrides)
     obs, _ = batch.reset(seed=0)
     cfg = batch.config
     controls = [cfg.control_for(a) for a in batch.agents]
@@ -86,7 +89,8 @@ def batched_ticks(scenario: str, n_envs: int, threads: int, policy_hz: float, se
             "tick_over_mj_step": tick_us / raw, "policy_steps_per_s": steps * n_envs / wall,
             "cpp_tick_us_per_core": cpp_us, "cpp_tick_over_mj_step": cpp_us / raw,
             "python_share": 1.0 - in_cpp["t"] / wall,
-            "compiled_bookkeeping": float(batch.bookkeeping == "compiled")}
+            "compiled_bookkeeping": float(batch.bookkeeping == "compiled"),
+            "python_bookkeeping_reason": batch.bookkeeping_reason}
 
 
 def _timed(acc: dict[str, float], fn):
@@ -100,12 +104,12 @@ def _timed(acc: dict[str, float], fn):
     return wrapper
 
 
-def single_ticks(scenario: str, policy_hz: float, seconds: float) -> dict:
+def single_ticks(scenario: str, policy_hz: float, seconds: float, team: str = TEAM, **overrides) -> dict:
     """The same for one :class:`CoCarryEnv` with the Python ACI (``env.step`` per step)."""
     from cocarry_env.envs.agents import resolve_policies
     from cocarry_env.envs.registry import make
 
-    env = make(scenario, team=TEAM, policy_hz=policy_hz)
+    env = make(scenario, team=team, policy_hz=policy_hz, **overrides)
     obs, _ = env.reset(seed=0)
     policies = resolve_policies(env, None)
     raw = _raw_step_us(env)
@@ -192,7 +196,8 @@ def measure(repeats: int = 3, seconds: float = 5.0, n_envs: int = 4, ppo_timeste
                     batched_ticks("straps", n_envs, threads, hz, secs))
     out: dict = {"n_envs": n_envs, "seconds_simulated_per_copy": seconds, "runs": {}}
     for key, values in runs.items():
-        out["runs"][key] = {k: _stats([v[k] for v in values]) for k in values[0]}
+        out["runs"][key] = {k: _stats([v[k] for v in values]) for k, x in values[0].items()
+                            if isinstance(x, float)}
     b1, b2, b1k = (runs[k] for k in ("batched_100hz_1t", "batched_100hz_2t", "batched_1000hz_1t"))
     out["threads_2_over_1"] = _stats([(two["ticks_per_s_per_core"] * 2) / one["ticks_per_s_per_core"]
                                       for one, two in zip(b1, b2, strict=True)])

@@ -11,8 +11,9 @@ def test_speed_benchmark_reports_every_target(tmp_path):
     out = tmp_path / "speed.json"
     assert main(["speed", "--repeats", "1", "--seconds", "0.2", "--worker-seconds", "0.3",
                  "--batched-envs", "2", "--batched-seconds", "0.2", "--ppo-timesteps", "256",
-                 "--out", str(out)]) == 0
+                 "--scenario-seconds", "0", "--out", str(out)]) == 0
     doc = json.loads(out.read_text())
+    assert "every_scenario" not in doc  # --scenario-seconds 0 skips the table
     assert set(doc["targets"]) == {
         "rtf_1khz_physics_wbc_ge_20", "tick_le_4x_mj_step", "rtf_policy_1khz_too_ge_20",
         "tick_le_4x_mj_step_policy_1khz", "reset_le_20ms", "two_workers_ge_1.8x", "memory_le_150mb"}
@@ -40,3 +41,28 @@ def test_speed_benchmark_reports_every_target(tmp_path):
             assert "rl extra" in batched["targets"]["ppo_ge_5000_robot_steps_per_s"]["why"]
         else:
             assert batched["ppo_robot_steps_per_s"]["batched"]["median"] > 0
+
+
+def test_every_scenario_table_says_which_bookkeeping_each_row_ran(tmp_path):
+    """The per-scenario table (issue 25): one row per scenario and sensing variant, with the
+    batch's bookkeeping and, when it is Python's, the reason; the targets over every row."""
+    import json
+
+    import pytest
+
+    from benchmarks.cli import main
+    from cocarry_env.loop import compiled as fast_loop
+
+    if not fast_loop.available():
+        pytest.skip("the batched env needs the compiled loop")
+    out = tmp_path / "speed.json"
+    assert main(["speed", "--scenarios-only", "--scenario", "straps", "--scenario-seconds", "0.1",
+                 "--batched-envs", "1", "--out", str(out)]) == 0
+    table = json.loads(out.read_text())["every_scenario"]
+    assert [(r["scenario"], r["variant"]) for r in table["rows"]] == [
+        ("straps", "as configured"), ("straps", "sensing on")]
+    plain = table["rows"][0]
+    assert (plain["bookkeeping"], plain["python_bookkeeping_reason"]) == ("compiled", None)
+    assert all(r["batched_tick_over_mj_step"] > 0 < r["single_tick_over_mj_step"] for r in table["rows"])
+    worst = max(r["batched_tick_over_mj_step"] for r in table["rows"])
+    assert table["targets"]["every_scenario_batched_le_1.5x"] == {"value": worst, "met": worst <= 1.5}
