@@ -25,6 +25,12 @@ def _cmeel_include(subdir: str) -> str:
     raise RuntimeError(f"cmeel.prefix/include/{subdir} not found on sys.path (build requirements missing?)")
 
 
+# The loop's headers (the laws' kernels and the solver beside the controllers, the Book's parts
+# beside the loop): a change to one rebuilds the extension.
+_HEADERS = [str(p) for folder in ("controllers/wbc", "cocarry_env/loop")
+            for p in sorted(Path(folder).glob("*.hpp"))]
+
+
 def _extensions() -> list[Pybind11Extension]:
     try:
         # The repository root too: the loop includes controllers/wbc/kernels.hpp.
@@ -37,7 +43,7 @@ def _extensions() -> list[Pybind11Extension]:
         Pybind11Extension(
             "cocarry_env.loop._fast_loop",
             ["cocarry_env/loop/_fast_loop.cpp"],
-            depends=["controllers/wbc/kernels.hpp", *sorted(str(p) for p in Path("cocarry_env/loop").glob("*.hpp"))],
+            depends=_HEADERS,
             include_dirs=include,
             cxx_std=17,
             # Pinocchio's joint variant needs these Boost.MPL limits (its CMake config sets them).

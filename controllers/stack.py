@@ -17,7 +17,7 @@ from controllers.aci_rotation import RotationConfig
 from controllers.admittance import AdmittanceConfig
 from controllers.errors import ConfigError
 from controllers.wbc.avoidance import AvoidanceConfig
-from controllers.wbc.clik_qp import ClikConfig
+from controllers.wbc.clik_law import ClikConfig
 from controllers.wbc.impedance import ImpedanceConfig
 
 __all__ = ["ControlConfig", "PARTS"]

@@ -16,6 +16,7 @@ from scipy.optimize import lsq_linear
 from wbc_models import build_test_robot, random_configuration, state_at
 
 from cocarry_env.errors import ConfigError
+from controllers.wbc.clik_law import QP_SOLVERS
 from controllers.wbc.clik_qp import (
     ClikCommand,
     ClikConfig,
@@ -108,7 +109,8 @@ def test_qp_matrices_are_the_gradient_of_half_L1(kairos):
 
 
 def test_bounds_respected_when_active(kairos):
-    """A fast reference saturates joints: the QP meets its bounds and equals a bounded LSQ."""
+    """A fast reference saturates joints: the QP (exact, and ProxQP's) meets its bounds and equals
+    a bounded LSQ."""
     rng = np.random.default_rng(3)
     for _ in range(5):
         ctrl = ClikController(kairos)
@@ -127,7 +129,7 @@ def test_bounds_respected_when_active(kairos):
         b = np.r_[np.sqrt(W1) @ u, np.zeros(kairos.nv)]
         ref_x = lsq_linear(A, b, bounds=(p.lb, p.ub), tol=1e-14, method="bvls").x
         np.testing.assert_allclose(x, ref_x, atol=1e-6)
-        raw = ClikController(kairos, ClikConfig(polish=False))
+        raw = ClikController(kairos, ClikConfig(qp_solver="proxqp", polish=False))
         raw.reset(state)
         raw_x = raw.solve_qp(raw.build_qp(state, ref, DT))
         np.testing.assert_allclose(raw_x, ref_x, atol=1e-6)
@@ -143,7 +145,7 @@ def test_polish_rejects_a_wrong_active_set(kairos):
     """The polish trusts ProxQP's active set only if the KKT signs agree: a joint wrongly put
     on its upper bound (multiplier of the wrong sign) leaves the input untouched."""
     rng = np.random.default_rng(13)
-    ctrl = ClikController(kairos)
+    ctrl = ClikController(kairos, ClikConfig(qp_solver="proxqp"))
     state, ref = _case(kairos, rng)
     ctrl.reset(state)
     p = ctrl.build_qp(state, ref, DT)
@@ -233,7 +235,7 @@ def test_posture_task_moves_the_base_not_the_grasp(kairos):
 # ---------------------------------------------------------------------------- warm start
 def test_warm_start_repeat_same_answer(kairos):
     rng = np.random.default_rng(5)
-    ctrl = ClikController(kairos, ClikConfig(qp_shortcut=False))  # ProxQP on every call
+    ctrl = ClikController(kairos, ClikConfig(qp_shortcut=False, qp_solver="proxqp"))  # ProxQP every call
     state, ref = _case(kairos, rng)
     ctrl.reset(state)
     p = ctrl.build_qp(state, ref, DT)
@@ -247,7 +249,7 @@ def test_warm_started_sequence_matches_cold_solves(kairos):
     """100 ticks along a smooth motion: warm answers equal fresh (cold) controllers' answers."""
     rng = np.random.default_rng(6)
     q = random_configuration(kairos, rng)
-    warm = ClikController(kairos, ClikConfig(qp_shortcut=False))
+    warm = ClikController(kairos, ClikConfig(qp_shortcut=False, qp_solver="proxqp"))
     warm.reset(state_at(kairos, q))
     state0 = state_at(kairos, q)
     p_d, R_d = state0.p_world_ee.copy(), state0.R_world_ee.copy()
@@ -262,7 +264,7 @@ def test_warm_started_sequence_matches_cold_solves(kairos):
         problem = warm.build_qp(state, ref, DT)
         frozen = type(problem)(*(np.copy(f) if isinstance(f, np.ndarray) else f for f in problem))
         x_warm = warm.solve_qp(problem)
-        cold = ClikController(kairos, ClikConfig(qp_shortcut=False))
+        cold = ClikController(kairos, ClikConfig(qp_shortcut=False, qp_solver="proxqp"))
         cold.reset(state)
         x_cold = cold.solve_qp(frozen)
         np.testing.assert_allclose(x_warm, x_cold, atol=1e-6)
@@ -289,10 +291,12 @@ def test_qp_shortcut_gives_the_same_commands(kairos):
     assert 0 < b.qp_calls < a.qp_calls == 60
 
 
-def test_reset_makes_episodes_deterministic(kairos):
-    """Bitwise: ProxQP alone differs by ~1e-13 between QP objects; the polish removes that."""
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_reset_makes_episodes_deterministic(kairos, solver):
+    """Bitwise: ProxQP alone differs by ~1e-13 between QP objects, the polish removes that; the
+    exact active set has no state to differ in."""
     rng = np.random.default_rng(8)
-    ctrl = ClikController(kairos)
+    ctrl = ClikController(kairos, ClikConfig(qp_solver=solver))
     runs = []
     for _ in range(3):
         q = np.r_[0.1, 0.2, 0.3, kairos.q_home]
@@ -309,7 +313,7 @@ def test_reset_makes_episodes_deterministic(kairos):
         rng.normal()  # unrelated work between episodes
     np.testing.assert_array_equal(runs[0], runs[1])
     np.testing.assert_array_equal(runs[0], runs[2])
-    other = ClikController(kairos)  # a second controller (another env) agrees too
+    other = ClikController(kairos, ClikConfig(qp_solver=solver))  # a second controller (another env) too
     state = state_at(kairos, np.r_[0.1, 0.2, 0.3, kairos.q_home])
     other.reset(state)
     p_d = state.p_world_ee.copy()
@@ -436,6 +440,7 @@ def test_defaults_are_the_papers(kairos):
     {"manipulability_threshold": 0.0},
     {"eps_abs": math.nan},
     {"max_iter": 0},
+    {"qp_solver": "osqp"},
     {"q_0_arm": (math.inf,)},
 ])
 def test_config_validation(kwargs):

@@ -317,7 +317,8 @@ def test_a_controller_failure_mid_step_reports_how_far_the_loop_got():
     # The ideal robot: the bounds bind on the first tick of the step (a delayed v_d would not).
     env = make("closet", team="kairos", settle_time=0.2, hardware="ideal")
     env.reset(seed=0)
-    ctrl = _slow_kairos(env.robots[0], v_max=1e-3)  # every tick binds: every tick calls ProxQP
+    # Every tick binds, and ProxQP is called through Python, where this test makes it fail.
+    ctrl = _slow_kairos(env.robots[0], v_max=1e-3, qp_solver="proxqp")
     calls = []
 
     def failing_solver(damping, manipulability):
@@ -374,7 +375,7 @@ _CLIK_CHANGES = {
     "K": (0.2, 0.15, 0.1, 0.02, 0.01, 0.015), "K_unit": "per_second", "W_1": (500.0,) * 6,
     "W_2": (5.0,) * 3 + (1.0,) * 6, "W_3": (0.0,) * 3 + (2.0,) * 6, "q_0_arm": (0.1,) * 6,
     "null_space_gain": 1.5, "damping_min": 0.2, "damping_max": 1.0, "manipulability_threshold": 0.05,
-    "eps_abs": 1e-8, "max_iter": 500, "qp_shortcut": False, "polish": False,
+    "qp_solver": "proxqp", "eps_abs": 1e-8, "max_iter": 500, "qp_shortcut": False, "polish": False,
     "servo_velocity_feedforward": False,
 }
 
@@ -480,14 +481,17 @@ def test_posture_targets_and_singularity_damping_match_python_loop(scenario):
 
 @needs_build
 @pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("solver", ["active_set", "proxqp"])
 @pytest.mark.parametrize("shortcut", [True, False])
-def test_binding_bounds_go_to_prox_qp_in_both_loops(scenario, shortcut):
-    """Ticks where a CLIK bound binds go to the controller's own ProxQP, in both loops."""
+def test_binding_bounds_go_to_the_qp_in_both_loops(scenario, shortcut, solver):
+    """Ticks where a CLIK bound binds go to the QP, in both loops: the exact one (the compiled
+    loop's own copy, without the GIL), or the controller's ProxQP (through Python)."""
+    clik = {"qp_shortcut": shortcut, "qp_solver": solver}
     py, cc = _run_pair(scenario, "moca,kairos", 15,
-                       lambda env: _team_controllers(env, clik={"qp_shortcut": shortcut}, slow_kairos=True),
-                       speed=0.2)
+                       lambda env: _team_controllers(env, clik=clik, slow_kairos=True), speed=0.2)
     calls = [env.controllers[1].qp_calls for env in (py, cc)]
     assert calls[0] > 0 and calls[0] == calls[1]
+    assert [env.controllers[1].solver_failures for env in (py, cc)] == [0, 0]
     np.testing.assert_allclose(cc.data.qpos, py.data.qpos, rtol=0, atol=1e-9)
 
 

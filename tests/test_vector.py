@@ -338,7 +338,8 @@ def test_a_failing_controller_in_one_copy_ends_the_whole_batch():
     # The ideal robot: at rest its bounds do not bind, so the failure comes in the step.
     batch = BatchedCoCarryEnv("closet", 3, num_threads=2, team="kairos", settle_time=0.2, hardware="ideal")
     batch.reset(seed=0)
-    ctrl = _slow_kairos(batch.envs[1].robots[0], v_max=1e-3)  # every tick calls its ProxQP
+    # Every tick calls its ProxQP, through Python, where this test makes it fail.
+    ctrl = _slow_kairos(batch.envs[1].robots[0], v_max=1e-3, qp_solver="proxqp")
 
     def broken(*_):
         raise RuntimeError("boom in copy 1")

@@ -272,6 +272,7 @@ struct Robot {
   std::vector<Buffer> held;
   py::array_t<long long> saturated_count;
   py::array_t<long long> obstacle_count;  // the controller's ObstaclePoints.count (held)
+  py::array qp_counters;  // Kairos: the controller's counters (held)
 
   double* hold(const py::dict& buffers, const char* key, py::ssize_t size) {
     if (!buffers.contains(key))
@@ -402,8 +403,9 @@ class FastLoop {
     robots_.push_back(std::move(r));
   }
 
-  // Kairos: as add_moca, with the CLIK's buffers (q_cmd and the QP's H, g, lb, ub) and its
-  // ProxQP callback solve_qp(damping, manipulability) -> qdot, for ticks where a bound binds.
+  // Kairos: as add_moca, with the CLIK's buffers (q_cmd, the QP's H, g, lb, ub, its counters)
+  // and its ProxQP callback solve_qp(damping, manipulability) -> qdot, for ticks where a bound
+  // binds (unless the law's exact_qp solves those itself, without the GIL).
   void add_kairos(const std::string& name, const py::dict& model_spec, const py::dict& io,
                   cocarry::ClikParams params, const py::dict& buffers, py::object solve_qp,
                   const py::dict& state) {
@@ -417,6 +419,15 @@ class FastLoop {
     law.g_out = r.hold(buffers, "g", nv);
     law.lb_out = r.hold(buffers, "lb", nv);
     law.ub_out = r.hold(buffers, "ub", nv);
+    py::object counters_obj = buffers["counters"];  // qp_calls, solver_failures, damper_ticks
+    if (!py::isinstance<py::array>(counters_obj))
+      throw std::invalid_argument("counters: expected the controller's int64 counters, (3,)");
+    py::array counters = counters_obj;
+    if (!counters.dtype().is(py::dtype::of<long long>()) || counters.ndim() != 1 || counters.size() != 3 ||
+        !(counters.flags() & py::array::c_style))
+      throw std::invalid_argument("counters: expected the controller's int64 counters, (3,)");
+    r.qp_counters = counters;
+    law.counters = static_cast<long long*>(counters.mutable_data());
     r.servo_lead = io["servo_lead"].cast<std::vector<double>>();
     if (static_cast<int>(r.servo_lead.size()) != r.terms.na)
       throw std::invalid_argument("fast loop: servo_lead must have one entry per arm joint");
@@ -1816,6 +1827,20 @@ py::array_t<double> probe_project(cocarry::AvoidanceParams params, py::array_t<d
   return out;
 }
 
+// The CLIK's exact QP on its own, for tests against controllers/wbc/dual_qp.py:
+// solve_dual_qp(H (n, n), g, lb, ub, C (m, n), b (m,), max_steps) -> (x, status, steps, active).
+py::tuple probe_dual_qp(const Eigen::MatrixXd& H, const Eigen::VectorXd& g, const Eigen::VectorXd& lb,
+                        const Eigen::VectorXd& ub, const Eigen::MatrixXd& C, const Eigen::VectorXd& b,
+                        int max_steps) {
+  const auto n = g.size();
+  if (H.rows() != n || H.cols() != n || lb.size() != n || ub.size() != n || C.rows() != b.size() ||
+      (C.rows() > 0 && C.cols() != n))
+    throw std::invalid_argument("solve_dual_qp: H (n, n), g, lb, ub (n,), C (m, n), b (m,)");
+  cocarry::DualQP qp;
+  const int status = qp.solve(H, g, lb, ub, C.rows() > 0 ? C : Eigen::MatrixXd(0, n), b, max_steps);
+  return py::make_tuple(qp.x, status, qp.steps, qp.active);
+}
+
 }  // namespace
 
 PYBIND11_MODULE(_fast_loop, m) {
@@ -1843,6 +1868,7 @@ PYBIND11_MODULE(_fast_loop, m) {
     COCARRY_AVOIDANCE_PARAMETERS(COCARRY_BIND_FIELD)
   });
   m.def("damper_rows", &probe_damper_rows, "The compiled damper rows (tests: avoidance.damper_rows)");
+  m.def("solve_dual_qp", &probe_dual_qp, "The compiled exact QP (tests: dual_qp.solve_dual_qp)");
   m.def("project_base_velocity", &probe_project,
         "The compiled projection on the damper rows of the points (tests: avoidance.project_base_velocity)");
   py::class_<FastLoop>(m, "FastLoop")

@@ -50,7 +50,8 @@ from cocarry_env.loop.reference import InnerLoop, LoopParts, PythonLoop
 from cocarry_env.paths.paper import PathPlan
 from controllers.robot_model import RobotModel
 from controllers.wbc.avoidance import AvoidanceLawParameters
-from controllers.wbc.clik_qp import ClikController, ClikLawParameters
+from controllers.wbc.clik_law import ClikLawParameters
+from controllers.wbc.clik_qp import ClikController
 from controllers.wbc.impedance import ImpedanceController, ImpedanceLawParameters
 
 try:

@@ -43,8 +43,11 @@ from controllers.errors import ConfigError
 from controllers.robot_model import N_BASE, RobotModel
 from controllers.wbc.reference import ControllerInputError
 
-__all__ = ["SOLVER_SETTINGS", "ClikConfig", "ClikLawParameters", "damping_factor", "manipulability",
-           "task_gain"]
+__all__ = ["QP_SOLVERS", "SOLVER_SETTINGS", "ClikConfig", "ClikLawParameters", "damping_factor",
+           "manipulability", "task_gain"]
+
+QP_SOLVERS: tuple[str, ...] = ("active_set", "proxqp")
+"""What may solve the CLIK's QP (:attr:`ClikConfig.qp_solver`)."""
 
 _PAPER_K = (0.1, 0.1, 0.1, 0.01, 0.01, 0.01)
 _PAPER_W_1 = tuple(100.0 * w for w in (10.0, 10.0, 10.0, 5.0, 5.0, 5.0))
@@ -88,22 +91,29 @@ class ClikConfig:
         damping_min: ``k_min`` [-], > 0.
         damping_max: ``k_0``, the extra damping reached at w = 0 [-], >= 0.
         manipulability_threshold: ``w_0`` [m^3-like units of sqrt(det(J_a J_a^T))], > 0.
-        eps_abs: ProxQP absolute tolerance.
-        max_iter: ProxQP iteration cap.
+        qp_solver: what solves the first task's QP on ticks where a bound binds:
+            ``"active_set"`` (default: :func:`controllers.wbc.dual_qp.solve_dual_qp`, an exact
+            dual active-set method, the same answer to round-off in both loops, run in C++
+            without the GIL by the compiled loop) or ``"proxqp"`` (ProxSuite's dense ProxQP,
+            warm-started, with ``eps_abs`` and ``polish``; the compiled loop calls it through
+            Python).
+        eps_abs: ProxQP absolute tolerance (``qp_solver="proxqp"``).
+        max_iter: ProxQP's iteration cap, or the active-set method's step cap.
         qp_shortcut: if True, ``solve_qp`` first computes the unconstrained minimiser
             ``P^-1 (-g)`` (one Cholesky of P, which the null-space step needs anyway) and calls
             ProxQP only when that point violates a bound; a feasible unconstrained minimiser of
-            a strictly convex QP is its solution, so the answers agree to ProxQP's tolerance.
+            a strictly convex QP is its solution, so the answers agree to the solver's tolerance.
             On by default: besides halving the cost, it makes episodes reproducible. ProxQP's
             answers differ by ~1e-13 between runs (they depend on the process's allocation
             history), and the closed loop amplified that to 1e-7 within a 7 s episode; the
             closed form is deterministic and exact. ProxQP (warm-started from its last
             solution) still solves every tick where a bound binds.
-        polish: if True, ProxQP's answer is refined by one exact solve on the active set it
-            found (the free joints solve ``H_FF x_F = -(g_F + H_FA x_A)``), kept only if it
-            passes the KKT checks. This makes the answer exact to round-off and deterministic:
-            ProxQP 0.8.0's own results differ by ~1e-13 between QP objects fed the same data,
-            which would break bitwise seed reproducibility of episodes.
+        polish: (``qp_solver="proxqp"``) if True, ProxQP's answer is refined by one exact
+            solve on the active set it found (the free joints solve
+            ``H_FF x_F = -(g_F + H_FA x_A)``), kept only if it passes the KKT checks. This
+            makes the answer exact to round-off and deterministic: ProxQP 0.8.0's own results
+            differ by ~1e-13 between QP objects fed the same data, which would break bitwise
+            seed reproducibility of episodes.
         servo_velocity_feedforward: send the arm's commanded joint velocities to the UR's
             position servos with the target (``ClikCommand.arm_velocity``; the env adds
             ``kv / kp`` times it to the set point, as UR's servoj takes a target with its
@@ -122,6 +132,7 @@ class ClikConfig:
     damping_min: float = 0.1
     damping_max: float = 2.0
     manipulability_threshold: float = 0.02
+    qp_solver: Literal["active_set", "proxqp"] = "active_set"
     eps_abs: float = 1e-9
     max_iter: int = 1000
     qp_shortcut: bool = True
@@ -147,6 +158,8 @@ class ClikConfig:
         _positive("damping_min", self.damping_min)
         _positive("damping_max", self.damping_max, allow_zero=True)
         _positive("manipulability_threshold", self.manipulability_threshold)
+        if self.qp_solver not in QP_SOLVERS:
+            raise ConfigError(f"qp_solver must be one of {list(QP_SOLVERS)}, got {self.qp_solver!r}")
         _positive("eps_abs", self.eps_abs)
         if not (isinstance(self.max_iter, int) and self.max_iter > 0):
             raise ConfigError(f"max_iter must be a positive int, got {self.max_iter!r}")
@@ -158,8 +171,8 @@ class ClikLawParameters:
     the robot in one place (:meth:`build`). The Python controller computes with these fields,
     and the compiled kernel gets exactly these fields (``controllers/wbc/kernels.hpp``'s
     ``ClikParams``, copied field by field by ``cocarry_env.loop.compiled``). ProxQP's settings
-    (``eps_abs``, ``max_iter``, ``polish``: :data:`SOLVER_SETTINGS`) stay with the
-    controller's own solver, which both loops call on ticks where a bound binds.
+    (``eps_abs``, ``polish``: :data:`SOLVER_SETTINGS`) stay with the controller's ProxQP,
+    which both loops call on ticks where a bound binds when ``qp_solver="proxqp"``.
 
     Attributes:
         dt: the tick length the gains and bounds are for [s]; None until known (the fields
@@ -174,6 +187,8 @@ class ClikLawParameters:
         damping_min, damping_max, manipulability_threshold: ``k_min``, ``k_0``, ``w_0``.
         q_0: posture target, (nv,) (the base rows count only where ``W_3``'s do).
         servo_feedforward: the command carries the arm velocity to the servos (else zeros).
+        exact_qp: ``qp_solver == "active_set"``: the law solves its QP itself (both loops).
+        qp_max_steps: the active-set method's step cap (``max_iter``).
     """
 
     dt: float | None
@@ -193,6 +208,8 @@ class ClikLawParameters:
     manipulability_threshold: float
     q_0: np.ndarray
     servo_feedforward: bool
+    exact_qp: bool
+    qp_max_steps: int
 
     @classmethod
     def build(cls, config: ClikConfig, model: RobotModel, dt: float | None = None) -> ClikLawParameters:
@@ -240,12 +257,13 @@ class ClikLawParameters:
             damping_min=config.damping_min, damping_max=config.damping_max,
             manipulability_threshold=config.manipulability_threshold, q_0=q_0,
             servo_feedforward=bool(config.servo_velocity_feedforward),
+            exact_qp=config.qp_solver == "active_set", qp_max_steps=int(config.max_iter),
         )
 
 
-# ClikConfig fields that set ProxQP, not the law: the controller's solver reads them, and
-# both loops call that solver (the compiled one through solve_problem_in_buffers).
-SOLVER_SETTINGS = ("eps_abs", "max_iter", "polish")
+# ClikConfig fields that set ProxQP, not the law: the controller's ProxQP reads them, and
+# both loops call it (the compiled one through solve_problem_in_buffers) with qp_solver="proxqp".
+SOLVER_SETTINGS = ("eps_abs", "polish")
 
 
 def task_gain(config: ClikConfig, dt: float) -> np.ndarray:

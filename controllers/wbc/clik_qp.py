@@ -31,7 +31,11 @@ solution itself always respects them). ``q_0`` of the arm is the model's ``q_hom
 rows of ``W_3`` are 0 in the paper, so the base is left free and moves to let the arm return
 home.
 
-Solver: one ``proxsuite.proxqp.dense.QP`` (n = n_b + n_a, box constraints only) per episode,
+Solver (``ClikConfig.qp_solver``): by default the exact dual active-set method of
+:mod:`controllers.wbc.dual_qp` on ticks where a bound binds (a strictly convex QP of 9
+variables: it ends in a few steps at the exact minimiser, needs no warm start, and the compiled
+loop runs the same method in C++ without the GIL). With ``qp_solver="proxqp"``: one
+``proxsuite.proxqp.dense.QP`` (n = n_b + n_a, box constraints only) per episode,
 created at ``reset``, ``init`` on the first tick and ``update(H, g, l_box, u_box)`` afterwards,
 warm-started from the previous tick (``WARM_START_WITH_PREVIOUS_RESULT``, set before ``init``:
 in 0.8.0 setting it between ``init`` and the first ``solve`` segfaults), ``eps_abs = 1e-9``,
@@ -68,11 +72,13 @@ from controllers.robot_model import N_BASE, RobotModel, RobotState, make_state, 
 from controllers.wbc.avoidance import (
     MAX_OBSTACLE_POINTS,
     AvoidanceConfig,
+    AvoidanceLawParameters,
     ObstaclePoints,
     damper_rows,
     project_base_velocity,
 )
 from controllers.wbc.clik_law import (
+    QP_SOLVERS,
     SOLVER_SETTINGS,
     ClikConfig,
     ClikLawParameters,
@@ -80,6 +86,7 @@ from controllers.wbc.clik_law import (
     manipulability,
     task_gain,
 )
+from controllers.wbc.dual_qp import SOLVED, solve_dual_qp
 from controllers.wbc.reference import (
     CartesianReference,
     ControllerNotResetError,
@@ -89,6 +96,7 @@ from controllers.wbc.reference import (
 # The law's names are re-exported: this was their module, and `from controllers.wbc.clik_qp
 # import ClikConfig` is how the stack and users reach them.
 __all__ = [
+    "QP_SOLVERS",
     "SOLVER_SETTINGS",
     "ClikCommand",
     "ClikConfig",
@@ -138,8 +146,8 @@ class ClikCommand(NamedTuple):
 
 
 class ClikController:
-    """Weighted whole-body CLIK of Kairos: a warm-started ProxQP first task plus a null-space
-    posture task (paper Sec. III-B).
+    """Weighted whole-body CLIK of Kairos: a QP first task (exact active set, or warm-started
+    ProxQP) plus a null-space posture task (paper Sec. III-B).
 
     Protocol: ``reset(state)`` once per episode (creates the QP and the arm's position target),
     then ``compute(state, reference, dt)`` every physics tick. ``build_qp`` / ``solve_qp`` /
@@ -163,7 +171,8 @@ class ClikController:
         self._damper_A = np.zeros((MAX_OBSTACLE_POINTS, N_BASE))  # the compiled loop's damper rows
         self._damper_b = np.zeros(MAX_OBSTACLE_POINTS)
         self._avoid_qp: dict[int, proxqp.dense.QP] = {}  # by number of damper rows
-        self.damper_ticks = 0  # ticks on which a damper bound the base
+        # qp_calls, solver_failures, damper_ticks: an array, so the compiled loop counts here too
+        self._counters = np.zeros(3, dtype=np.int64)
         self._config = config if config is not None else ClikConfig()
         self._law = law = ClikLawParameters.build(self._config, model)
         nv = model.nv
@@ -184,8 +193,33 @@ class ClikController:
         self._P_chol: np.ndarray | None = None  # Cholesky factor of this tick's P, lazily
         self._qp: proxqp.dense.QP | None = None
         self._qp_initialised = False
-        self.solver_failures = 0  # ticks where ProxQP did not report SOLVED (closed form used)
-        self.qp_calls = 0  # ticks that called ProxQP (all of them unless qp_shortcut)
+
+    @property
+    def qp_calls(self) -> int:
+        """Ticks that solved the QP (all of them unless ``qp_shortcut``), since the reset."""
+        return int(self._counters[0])
+
+    @qp_calls.setter
+    def qp_calls(self, value: int) -> None:
+        self._counters[0] = value
+
+    @property
+    def solver_failures(self) -> int:
+        """Solves that did not succeed (the closed form, clipped or projected, was used)."""
+        return int(self._counters[1])
+
+    @solver_failures.setter
+    def solver_failures(self, value: int) -> None:
+        self._counters[1] = value
+
+    @property
+    def damper_ticks(self) -> int:
+        """Ticks on which a velocity damper bound the base."""
+        return int(self._counters[2])
+
+    @damper_ticks.setter
+    def damper_ticks(self, value: int) -> None:
+        self._counters[2] = value
 
     @property
     def config(self) -> ClikConfig:
@@ -218,10 +252,8 @@ class ClikController:
         st.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         self._qp = qp
         self._qp_initialised = False
-        self.solver_failures = 0
-        self.damper_ticks = 0
+        self._counters[:] = 0
         self._obstacles.clear()
-        self.qp_calls = 0
 
     @property
     def arm_position_target(self) -> np.ndarray:
@@ -246,10 +278,11 @@ class ClikController:
         commanded configuration ``q_cmd``, the QP of the tick (``H``, ``g``, ``lb``, ``ub``:
         the compiled loop writes them before calling :meth:`solve_problem_in_buffers`), the
         obstacle points (``obstacles``, ``n_obstacles``) and the damper rows the compiled loop
-        writes before :meth:`solve_dampers_in_buffers` (``damper_A``, ``damper_b``)."""
+        writes before :meth:`solve_dampers_in_buffers` (``damper_A``, ``damper_b``), and the
+        counters behind ``qp_calls``, ``solver_failures`` and ``damper_ticks`` (``counters``)."""
         return {"q_cmd": self._q_cmd, "H": self._H, "g": self._g, "lb": self._lb, "ub": self._ub,
                 "obstacles": self._obstacles.points, "n_obstacles": self._obstacles.count,
-                "damper_A": self._damper_A, "damper_b": self._damper_b}
+                "damper_A": self._damper_A, "damper_b": self._damper_b, "counters": self._counters}
 
     def solve_problem_in_buffers(self, damping: float, manipulability: float) -> np.ndarray:
         """:meth:`solve_qp` on the problem the compiled loop wrote into this controller's
@@ -314,10 +347,11 @@ class ClikController:
         return self._P_chol
 
     def solve_qp(self, problem: ClikQP) -> np.ndarray:
-        """Solve the first task's QP with ProxQP, warm-started from the previous tick.
+        """Solve the first task's QP: exactly (``qp_solver="active_set"``), or with ProxQP
+        warm-started from the previous tick.
 
         Returns:
-            ``qdot`` (nv,) (a new array). If ProxQP does not report SOLVED, the closed form
+            ``qdot`` (nv,) (a new array). If the solver does not succeed, the closed form
             ``P^-1 (-g)`` clipped to the bounds is returned and ``solver_failures`` is
             incremented.
         """
@@ -330,6 +364,12 @@ class ClikController:
             if (x >= problem.lb).all() and (x <= problem.ub).all():
                 return x
         self.qp_calls += 1
+        if self._law.exact_qp:
+            result = solve_dual_qp(problem.H, problem.g, problem.lb, problem.ub,
+                                   max_steps=self._law.qp_max_steps)
+            if result.status == SOLVED:
+                return result.x
+            return self._clipped_closed_form(problem)
         if self._qp_initialised:
             qp.update(H=problem.H, g=problem.g, l_box=problem.lb, u_box=problem.ub)
         else:
@@ -339,6 +379,10 @@ class ClikController:
         if qp.results.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED:
             x = qp.results.x.copy()
             return self._polish(problem, x) if self._config.polish else x
+        return self._clipped_closed_form(problem)
+
+    def _clipped_closed_form(self, problem: ClikQP) -> np.ndarray:
+        """A failed solve's answer: ``P^-1 (-g)`` clipped to the bounds (counted)."""
         self.solver_failures += 1
         c, _ = dpotrf(problem.H, lower=0, clean=0)
         x = dpotrs(c, problem.g, lower=0)[0]
@@ -378,12 +422,18 @@ class ClikController:
 
     def solve_with_dampers(self, problem: ClikQP, A: np.ndarray, b: np.ndarray) -> np.ndarray:
         """The first task's QP with the base's velocity dampers ``A qdot_base >= b`` added
-        (ProxQP, warm-started per number of rows); if it fails, the unconstrained answer's
-        base part projected on the dampers."""
+        (exactly, or by ProxQP warm-started per number of rows); if it fails, the
+        unconstrained answer's base part projected on the dampers."""
         self.damper_ticks += 1
         nv, m = self.model.nv, len(b)
         C = np.zeros((m, nv))
         C[:, :N_BASE] = A
+        if self._law.exact_qp:
+            result = solve_dual_qp(problem.H, problem.g, problem.lb, problem.ub, C, b,
+                                   max_steps=self._law.qp_max_steps)
+            if result.status == SOLVED:
+                return result.x
+            return self._projected_closed_form(problem, A, b)
         upper = np.full(m, 1e20)
         qp = self._avoid_qp.get(m)
         if qp is None:
@@ -398,11 +448,17 @@ class ClikController:
         qp.solve()
         if qp.results.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED:
             return qp.results.x.copy()
+        return self._projected_closed_form(problem, A, b)
+
+    def _projected_closed_form(self, problem: ClikQP, A: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """A failed damper solve's answer: the closed form with its base part projected on the
+        dampers (the avoidance's own projection), clipped to the bounds (counted)."""
         self.solver_failures += 1
         x = dpotrs(self._factor(), problem.g, lower=0)[0] if problem.H is self._H else np.linalg.solve(
             problem.H, problem.g)
         np.negative(x, out=x)
-        x[:N_BASE] = project_base_velocity(x[:N_BASE], A, b)
+        law = AvoidanceLawParameters.build(self.avoidance)
+        x[:N_BASE] = project_base_velocity(x[:N_BASE], A, b, tuple(law.weights), law.iterations)
         np.minimum(x, problem.ub, out=x)
         np.maximum(x, problem.lb, out=x)
         return x

@@ -23,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "controllers/wbc/dual_qp.hpp"
 #include "pinocchio/algorithm/crba.hpp"
 #include "pinocchio/algorithm/frames.hpp"
 #include "pinocchio/algorithm/jacobian.hpp"
@@ -131,7 +132,7 @@ inline Vec6 pose_error(const Reference& ref, const Eigen::Vector3d& p, const Eig
 
 // The laws' parameters, one typed struct per law. Each field list is the single list of the
 // Python dataclass it mirrors (controllers/wbc/impedance.py's ImpedanceLawParameters,
-// controllers/wbc/clik_qp.py's ClikLawParameters): same names, same meaning. The struct and
+// controllers/wbc/clik_law.py's ClikLawParameters): same names, same meaning. The struct and
 // its Python binding are both generated from the list (X-macro), and
 // cocarry_env/loop/compiled.py copies the dataclass into it field by field, refusing a field
 // either side lacks, so a parameter cannot be dropped silently on its way to C++.
@@ -171,7 +172,9 @@ inline Vec6 pose_error(const Reference& ref, const Eigen::Vector3d& p, const Eig
   X(double, damping_max)              /* k_0 */                                             \
   X(double, manipulability_threshold) /* w_0 */                                             \
   X(Vec, q_0)                         /* (nv,) posture target */                            \
-  X(bool, servo_feedforward)          /* the arm velocity goes to the servos */
+  X(bool, servo_feedforward)          /* the arm velocity goes to the servos */             \
+  X(bool, exact_qp)                   /* the law's own QP (dual_qp.hpp), not ProxQP */      \
+  X(int, qp_max_steps)                /* its step cap */
 
 // controllers/wbc/avoidance.py's AvoidanceLawParameters: the velocity dampers and MOCA's
 // projection of its base velocity on them.
@@ -429,20 +432,29 @@ struct ImpedanceLaw {
 };
 
 // Kairos's weighted whole-body CLIK (clik_qp.py): the first task's QP in closed form when no
-// bound binds, else the Python controller's ProxQP (solve_qp); the null-space posture task.
+// bound binds, else (exact_qp) the law's own dual active-set QP (dual_qp.hpp, the Python
+// controller's solve_dual_qp) or the Python controller's ProxQP (solve_qp); the null-space
+// posture task.
 struct ClikLaw {
+  enum Counter { QP_CALLS = 0, SOLVER_FAILURES = 1, DAMPER_TICKS = 2 };  // ClikController.counters
   ClikParams p;
   // The Python controller's buffers: the commanded configuration (nv,) [measured base,
-  // integrated arm target], and its QP matrices, written before a ProxQP call.
+  // integrated arm target], its QP matrices (written before a ProxQP call), and its counters
+  // (qp_calls, solver_failures, damper_ticks: kept by the exact QP here, by ProxQP's path in Python).
   double *q_cmd = nullptr, *H_out = nullptr, *g_out = nullptr, *lb_out = nullptr, *ub_out = nullptr;
+  long long* counters = nullptr;
   // solve_qp(damping, manipulability, x_out): the QP in H_out ... ub_out, solved by ProxQP.
   std::function<void(double, double, double*)> solve_qp;
-  // Base obstacle avoidance (off unless set); where the answer breaks a damper,
-  // solve_dampers(damping, manipulability, m, x_out) solves the QP in H_out ... ub_out with
-  // the m rows in damper_A, damper_b (the controller's solve_with_dampers, ProxQP).
+  // Base obstacle avoidance (off unless set); where the answer breaks a damper, the QP again
+  // with the m damper rows on the base columns: exactly (exact_qp), or by
+  // solve_dampers(damping, manipulability, m, x_out) on H_out ... ub_out and the rows in
+  // damper_A, damper_b (the controller's solve_with_dampers, ProxQP).
   Avoidance avoid;
   double *damper_A = nullptr, *damper_b = nullptr;
   std::function<void(double, double, int, double*)> solve_dampers;
+  DualQP qp;
+  Mat C_rows;
+  Vec b_rows;
   // Work.
   Mat H, w1J;
   Vec g, lb, ub, x, qdot_0, rhs;
@@ -523,9 +535,22 @@ struct ClikLaw {
       inside = ((x.array() >= lb.array()) && (x.array() <= ub.array())).all();
     }
     if (!inside) {
-      // A bound binds: the controller's own ProxQP (+ polish) on this tick's problem.
-      write_problem();
-      solve_qp(k, w, x.data());
+      if (p.exact_qp) {  // ClikController.solve_qp's exact path
+        ++counters[QP_CALLS];
+        C_rows.resize(0, nv);
+        b_rows.resize(0);
+        if (qp.solve(H, g, lb, ub, C_rows, b_rows, p.qp_max_steps) == DualQP::SOLVED) {
+          x = qp.x;
+        } else {  // the closed form, clipped
+          ++counters[SOLVER_FAILURES];
+          x = -g;
+          llt_p.solveInPlace(x);
+          x = x.cwiseMin(ub).cwiseMax(lb);
+        }
+      } else {  // the controller's own ProxQP (+ polish) on this tick's problem
+        write_problem();
+        solve_qp(k, w, x.data());
+      }
     }
     if (p.ns_active) {
       // N qdot_0 with N = I - J^+ J, J^+ = P^-1 J^T W_1
@@ -541,13 +566,39 @@ struct ClikLaw {
       const int m = avoid.rows(q_cmd);
       if (m > 0 && avoid.breaks(qdot, m, 1e-9)) {
         // A damper binds: the QP again with the dampers as rows on the base columns.
-        write_problem();
-        std::copy(avoid.A.begin(), avoid.A.begin() + 3 * m, damper_A);
-        std::copy(avoid.b.begin(), avoid.b.begin() + m, damper_b);
-        solve_dampers(k, w, m, qdot);
+        if (p.exact_qp) {
+          solve_with_dampers(m, qdot);
+        } else {
+          write_problem();
+          std::copy(avoid.A.begin(), avoid.A.begin() + 3 * m, damper_A);
+          std::copy(avoid.b.begin(), avoid.b.begin() + m, damper_b);
+          solve_dampers(k, w, m, qdot);
+        }
       }
     }
     for (int j = 0; j < na; ++j) q_cmd[N_BASE + j] += qdot[N_BASE + j] * dt;
+  }
+
+  // ClikController.solve_with_dampers's exact path: the m rows of avoid on the base columns;
+  // if they cannot be met, the closed form with its base part projected on them, clipped.
+  void solve_with_dampers(int m, double* qdot) {
+    const auto nv = H.rows();
+    ++counters[DAMPER_TICKS];
+    C_rows.setZero(m, nv);
+    b_rows.resize(m);
+    for (int r = 0; r < m; ++r) {
+      for (int c = 0; c < N_BASE; ++c) C_rows(r, c) = avoid.A[3 * r + c];
+      b_rows[r] = avoid.b[r];
+    }
+    if (qp.solve(H, g, lb, ub, C_rows, b_rows, p.qp_max_steps) == DualQP::SOLVED) {
+      for (Eigen::Index i = 0; i < nv; ++i) qdot[i] = qp.x[i];
+      return;
+    }
+    ++counters[SOLVER_FAILURES];
+    Vec y = -g;
+    llt_p.solveInPlace(y);
+    avoid.project(y.data(), m);
+    for (Eigen::Index i = 0; i < nv; ++i) qdot[i] = std::max(std::min(y[i], ub[i]), lb[i]);
   }
 
   // This tick's QP into the Python controller's buffers (before a ProxQP call).
