@@ -16,7 +16,6 @@ from cocarry_env.loop import compiled as fast_loop
 from cocarry_env.paths.waypoints import Waypoint, WaypointPathConfig
 from cocarry_env.scenarios import build_config
 from cocarry_env.sensing.mocap import MocapConfig
-from cocarry_env.sensing.wrist import WristSensorConfig
 from cocarry_env.task.randomization import Randomisation
 from cocarry_env.world.scene import HumanConfig
 
@@ -290,6 +289,19 @@ def test_compiled_bookkeeping_runs_the_single_envs_episodes(team, over):
     """The C++ bookkeeping (240 Hz motion capture with 20 ms latency, its noise, wrist range, layout and
     clip, drop test against the plan, segment and sampled paths, truncation, reward parts,
     kinematics-only sensing, one dispatch per step) gives CoCarryEnv's episodes to 1e-9."""
+    batch, singles = start_compiled_against(team, over)
+    steps, term, trunc = _run_against(batch, singles)
+    if "drop_height" in over:
+        assert term.all() and steps > 1
+    else:
+        assert trunc.all() and steps > 10
+    autoreset_against(batch, singles)
+    _run_against(batch, singles, seed=1)  # the compiled state restarts with the episode
+
+
+def start_compiled_against(team, over):
+    """A batch of two copies with the compiled bookkeeping and two single envs of ``COMPILED``
+    with ``over``, reset with seeds 3 and 4, their first observations the same to 1e-9."""
     over = {**COMPILED, **over}
     batch = BatchedCoCarryEnv("straps", 2, num_threads=2, team=team, **over)
     assert (batch.bookkeeping, batch.bookkeeping_reason) == ("compiled", None)
@@ -297,22 +309,21 @@ def test_compiled_bookkeeping_runs_the_single_envs_episodes(team, over):
     obs, _ = batch.reset(seed=[3, 4])
     for k, env in enumerate(singles):
         np.testing.assert_allclose(obs[k], _stack(env.reset(seed=3 + k)[0], batch.agents), rtol=0, atol=1e-9)
-    steps, term, trunc = _run_against(batch, singles)
-    if "drop_height" in over:
-        assert term.all() and steps > 1
-    else:
-        assert trunc.all() and steps > 10
-    obs, rew, term, trunc, _ = batch.step(np.zeros((2, batch.n_agents, 3)))  # next-step autoreset
+    return batch, singles
+
+
+def autoreset_against(batch, singles):
+    """After every copy ended: the batch's next step resets each copy (next-step autoreset: reward
+    0, no flag), to the first observation of the single env's unseeded reset, to 1e-9."""
+    obs, rew, term, trunc, _ = batch.step(np.zeros((len(singles), batch.n_agents, 3)))
     assert not (term | trunc).any() and (rew == 0).all()
     for k, env in enumerate(singles):
         np.testing.assert_allclose(obs[k], _stack(env.reset()[0], batch.agents), rtol=0, atol=1e-9)
-    _run_against(batch, singles, seed=1)  # the compiled state restarts with the episode
 
 
 @pytest.mark.parametrize(("over", "infos", "reason"), [
     ({}, True, "infos=True"),
     ({"mocap": MocapConfig(dropout_rate=1.0)}, False, "EnvConfig.mocap faults"),
-    ({"wrist_sensor": WristSensorConfig(noise_std=0.5)}, False, "EnvConfig.wrist_faults"),
     ({"protective_stop": True}, False, "EnvConfig.protective_stop"),
 ])
 def test_what_the_compiled_bookkeeping_leaves_to_python(over, infos, reason):
@@ -322,7 +333,6 @@ def test_what_the_compiled_bookkeeping_leaves_to_python(over, infos, reason):
 
 @pytest.mark.parametrize(("options", "match"), [
     ({"mocap": MocapConfig(freeze_rate=1.0)}, "reset option mocap: the batched env's compiled bookkeeping"),
-    ({"wrist_noise_std": 0.5}, "reset option wrist_noise_std: the batched env's compiled bookkeeping"),
 ])
 def test_compiled_bookkeeping_refuses_noisy_reset_options(options, match):
     batch = BatchedCoCarryEnv("straps", 1, num_threads=1, team="moca", **COMPILED)

@@ -8,14 +8,17 @@ runs in C++ with the GIL released, over ``num_threads`` worker threads
 (:class:`cocarry_env.loop.compiled.BatchRunner`), in one of two ways (:attr:`BatchedCoCarryEnv.bookkeeping`):
 
 - ``"compiled"`` (wherever :func:`python_bookkeeping_reason` finds nothing against it: no infos,
-  a fault-free motion capture without yaw-rate noise, the noise-free wrist sensor, no scanner,
-  no protective stop, no torso yaw joint): each copy's ticks, a kinematics-only sensing pass and
-  the env's per-step bookkeeping (the motion capture with its velocity noise, the wrist
-  sensor's range, the observation rows, the divergence check, the drop test, the truncation,
-  the reward and its parts) in one dispatch, ``_fast_loop.cpp``'s Book, checked against the
-  Python code it mirrors. The copies' Python sensor models, ``safety`` monitors, limit and
-  contact counters, ``observation_rows`` and ``robots[i].state`` are then not kept between
-  resets.
+  a fault-free motion capture without yaw-rate noise, no scanner, no protective stop): each
+  copy's ticks, a kinematics-only sensing pass and the env's per-step bookkeeping (the motion
+  capture with its velocity noise, the wrist sensor with its faults: bias drift, noise,
+  spikes, saturation and its counts, the ``median3`` filter (``book_wrist.hpp``, its
+  randomness drawn at each reset from the sensors' own streams), the observation rows with
+  the offsets turned with the torso's yaw joint on turning paths, the divergence check, the
+  drop test, the truncation, the reward and its parts) in one dispatch, ``_fast_loop.cpp``'s
+  Book, checked against the Python code it mirrors. The copies' Python sensor models,
+  ``safety`` monitors, limit and contact counters, ``observation_rows`` and
+  ``robots[i].state`` are then not kept between resets (the wrist sensors' counts are the
+  Book's: :meth:`BatchedCoCarryEnv.wrist_state`).
 - ``"python"``: the ticks, then the loop's sensing, in C++; then in Python, per copy, the
   bookkeeping :meth:`CoCarryEnv.step` runs (the same code, through the env's public step
   parts: ``take_actions``, ``finish_ticks``, ``judge_step``, ``reward_parts``, ``step_infos``).
@@ -57,7 +60,7 @@ Not supported (refused at construction with a ConfigError naming the field): ``a
 compiled loop), and rendering. Base obstacle avoidance runs in the compiled loop; its scanner
 (``EnvConfig.lidar``) keeps the bookkeeping in Python (:func:`python_bookkeeping_reason`). A
 batch with the compiled bookkeeping refuses (ConfigError at the reset) reset options that bring
-what it does not model: ``mocap`` with faults or yaw-rate noise, ``wrist_noise_std`` > 0.
+what it does not model: ``mocap`` with faults or yaw-rate noise.
 """
 
 from __future__ import annotations
@@ -80,7 +83,6 @@ from cocarry_env.envs.parallel import CoCarryEnv
 from cocarry_env.errors import ActionError, ConfigError, SimulationError
 from cocarry_env.loop.compiled import BatchRunner
 from cocarry_env.scenarios import build_config
-from cocarry_env.sensing.wrist import WristFaults
 
 __all__ = ["AUTORESET_MODES", "BatchedCoCarryEnv", "SingleAgentVectorEnv", "python_bookkeeping_reason"]
 
@@ -88,22 +90,23 @@ AUTORESET_MODES: tuple[str, ...] = ("next_step", "same_step", "disabled")
 
 
 _CODES = (None, None, "object_dropped", "physics_diverged")  # BatchRunner.step's codes
+# BatchedCoCarryEnv.wrist_state's entries (WristSensor's attributes): counts, then norms [N].
+_WRIST_COUNTS = ("samples", "saturated_samples", "saturated_axis_samples", "spikes")
+_WRIST_MAGNITUDES = ("drift_magnitude", "max_drift_magnitude")
 
 
 def python_bookkeeping_reason(config: EnvConfig, infos: bool) -> str | None:
     """Why a batch of ``config`` keeps the per-step bookkeeping in Python (each copy's
     CoCarryEnv code, under the GIL), or None where the compiled one runs it (``_fast_loop.cpp``'s
     Book: fault-free motion capture (velocity noise included, its draws taken at each reset),
-    the noise-free wrist sensor, no scanner, no protective stop, no torso yaw joint, no infos)."""
-    mocap, faults = config.mocap, WristFaults.resolve(config.wrist_faults, config.wrist_sensor)
+    the wrist sensor with every fault, turning paths, no scanner, no protective stop, no infos)."""
+    mocap = config.mocap
     reasons = [
         (infos, "infos=True"),
         (mocap.yaw_rate_noise_std > 0, "EnvConfig.mocap.yaw_rate_noise_std"),
         (mocap.dropout_rate > 0 or mocap.freeze_rate > 0, "EnvConfig.mocap faults"),
-        (not faults.is_ideal, "EnvConfig.wrist_faults (or wrist_sensor.noise_std)"),
         (config.lidar is not None, "EnvConfig.lidar"),
         (config.protective_stop, "EnvConfig.protective_stop"),
-        (config.scene.human.has_yaw_joint, "HumanConfig.has_yaw_joint (turning paths)"),
     ]
     return next((why for on, why in reasons if on), None)
 
@@ -111,7 +114,8 @@ def python_bookkeeping_reason(config: EnvConfig, infos: bool) -> str | None:
 def _book(env: CoCarryEnv) -> dict[str, Any]:
     """A copy's constants and episode state for the compiled bookkeeping (after its reset)."""
     mocap = {**env.mocap.ring_state(), "draws": env.mocap.noise_draws(env.task.episode_len)}
-    return env.task.compiled_book(env.data, env.object_body, mocap, env.wrist_faults.saturation)
+    return {**env.task.compiled_book(env.data, env.object_body, mocap, env.wrist_faults.saturation),
+            **env.observation_writer.compiled_book(env.task.episode_len)}
 
 
 def _default_threads(n_envs: int) -> int:
@@ -243,9 +247,6 @@ class BatchedCoCarryEnv:
                 raise ConfigError("reset option mocap: the batched env's compiled bookkeeping runs the "
                                   "fault-free motion capture without yaw-rate noise (build the batch with "
                                   "such an EnvConfig.mocap, or infos=True, for the Python one)")
-            if not env.wrist_faults.is_ideal:
-                raise ConfigError("reset option wrist_noise_std: the batched env's compiled bookkeeping "
-                                  "runs the noise-free wrist sensor")
             env.inner_loop.set_book(_book(env))
         self._times[i] = env.time
         self._running[i] = True
@@ -426,6 +427,33 @@ class BatchedCoCarryEnv:
     def resetting(self) -> np.ndarray:
         """The copies the next :meth:`step` resets (``next_step`` autoreset), (n_envs,) bool."""
         return self._ended.copy()
+
+    def wrist_state(self) -> dict[str, np.ndarray]:
+        """Every copy's wrist sensor counts in its episode, (n_envs, n_agents) each: ``samples``,
+        ``saturated_samples``, ``saturated_axis_samples``, ``spikes`` and ``drift_magnitude``,
+        ``max_drift_magnitude`` [N] (:class:`cocarry_env.sensing.wrist.WristSensor`'s
+        attributes of the same names), from the compiled bookkeeping's sensors
+        (``CompiledLoop.book_wrist_state``) or, with the Python bookkeeping, the copies' own.
+
+        Raises:
+            ActionError: before the first :meth:`reset`.
+        """
+        if not self._was_reset:
+            raise ActionError("wrist_state() called before the first reset()")
+        shape = (self.n_envs, self.n_agents)
+        out = {**{k: np.zeros(shape, dtype=np.int64) for k in _WRIST_COUNTS},
+               **{k: np.zeros(shape) for k in _WRIST_MAGNITUDES}}
+        keys = (*_WRIST_COUNTS, *_WRIST_MAGNITUDES)
+        for i, env in enumerate(self.envs):
+            if self.bookkeeping == "compiled":
+                state = env.inner_loop.book_wrist_state()
+                for k in keys:
+                    out[k][i] = state[k]
+                continue
+            for j, sensor in enumerate(env.observation_writer.wrist):
+                for k in keys:
+                    out[k][i, j] = getattr(sensor, k)
+        return out
 
     @property
     def times(self) -> np.ndarray:

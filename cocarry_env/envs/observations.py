@@ -4,6 +4,9 @@ the angular extension's entries, the laser scans, and the clip."""
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 import mujoco
 import numpy as np
 
@@ -78,6 +81,17 @@ class ObservationWriter:
                     ctrl.set_obstacles(scanner.points_world(ctrl.avoidance.influence_distance + 0.5))
             obs[i, task.lidar_start:] = scanner.ranges
         task.clip_observations(obs)
+
+    def compiled_book(self, episode_len: float) -> dict[str, Any]:
+        """What the batched env's compiled bookkeeping needs of this writer after the reset
+        (``book_wrist.hpp``): each wrist sensor's state and its randomness for an episode of
+        ``episode_len`` [s] (:meth:`WristSensor.compiled_state`; the sensors then draw no
+        more), the spike filter, and whether the offsets turn with the torso (``turns``) from
+        its heading at the reset (``heading0`` [rad])."""
+        n_samples = int(math.ceil(episode_len / self.dt)) + 16  # a step's sample each, with margin
+        return {"wrist_median": self.wrist[0].config.spike_filter == "median3",
+                "wrist": [sensor.compiled_state(n_samples, self.dt) for sensor in self.wrist],
+                "turns": self.human.has_yaw, "heading0": self.heading0}
 
     def turned_offsets(self) -> np.ndarray | None:
         """The initial ee-to-human offsets turned with the human's torso since the reset, (n, 3)

@@ -553,6 +553,12 @@ class CoCarryEnv(ParallelEnv):
         return self._wrist_faults
 
     @property
+    def observation_writer(self) -> ObservationWriter:
+        """The writer of this env's observation rows (its wrist sensors, the torso's heading at
+        the reset, the scanners)."""
+        return self._sensing
+
+    @property
     def object_body(self) -> int:
         """The object's (first) MuJoCo body id."""
         return self._obj_body

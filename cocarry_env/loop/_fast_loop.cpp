@@ -32,6 +32,7 @@
 #include <vector>
 
 #include "controllers/wbc/kernels.hpp"
+#include "cocarry_env/loop/book_wrist.hpp"
 
 namespace py = pybind11;
 namespace pin = pinocchio;
@@ -312,9 +313,12 @@ struct Yaw {
 //   reward_parts       <- TaskRules.reward_parts
 // and the sensing models they read: a fault-free motion capture (sensing/mocap.py: sampling on
 // the grid t0 + k / rate, the Ornstein-Uhlenbeck velocity noise from normal draws Python takes
-// from the copy's own noise stream at the reset, the latency's ring buffer) and the ideal wrist
-// sensor (sensing/wrist.py: the clip to its range). Python fills it at every reset (set_book,
-// from TaskRules.compiled_book); tests/test_vector.py checks the episodes against CoCarryEnv's.
+// from the copy's own noise stream at the reset, the latency's ring buffer), the wrist sensor
+// with its faults (book_wrist.hpp's WristBook: sensing/wrist.py's WristSensor.measure, its
+// draws taken by Python at the reset) and the start offsets turned with the torso's yaw joint
+// (book_wrist.hpp's TurnBook: ObservationWriter.turned_offsets). Python fills it at every reset
+// (set_book, from TaskRules.compiled_book and ObservationWriter.compiled_book);
+// tests/test_vector.py and tests/test_vector_wrist.py check the episodes against CoCarryEnv's.
 struct Book {
   bool on = false;
   // Motion capture (MotionCapture's fields of the same names).
@@ -332,7 +336,8 @@ struct Book {
   // Observation layout (controllers/observation.py's OBS_SLICES starts) and bounds.
   int obs_dim = 0, s_f = 0, s_vh = 0, s_off = 0, s_vee = 0, s_prev = 0, s_age = 0;
   std::vector<double> low, high, offset0;  // offset0: (n_robots, 3)
-  double saturation[3] = {0, 0, 0};
+  cocarry_book::WristBook wrist;  // the wrist sensors (their range, faults, counts)
+  cocarry_book::TurnBook turn;  // the offsets turned with the torso's yaw joint
   double max_age = 0.0, obj_z0 = 0.0, drop_height = 0.0, episode_len = 0.0;
   double w_align = 0.0, w_force = 0.0, w_smooth = 0.0;
   // MuJoCo's divergence warning counters (a strided int32 view) and their values at reset.
@@ -767,9 +772,10 @@ class FastLoop {
     if (static_cast<int>(k.low.size()) != k.obs_dim || static_cast<int>(k.high.size()) != k.obs_dim ||
         k.offset0.size() != 3 * robots_.size())
       throw std::invalid_argument("set_book: bounds or offsets misshapen");
-    auto sat = b["saturation"].cast<std::vector<double>>();
-    if (sat.size() != 3) throw std::invalid_argument("set_book: saturation has 3 axes");
-    for (int a = 0; a < 3; ++a) k.saturation[a] = sat[a];
+    k.wrist.set(b, robots_.size());
+    k.turn.on = b["turns"].cast<bool>();
+    k.turn.heading0 = b["heading0"].cast<double>();
+    if (k.turn.on && yaw_.qpos < 0) throw std::invalid_argument("set_book: turns without the torso's yaw joint");
     k.max_age = b["max_age"].cast<double>();
     k.obj_z0 = b["obj_z0"].cast<double>();
     k.drop_height = b["drop_height"].cast<double>();
@@ -822,11 +828,10 @@ class FastLoop {
         const Robot& r = robots_[i];
         double* o = obs + static_cast<py::ssize_t>(r.row) * b.obs_dim;
         double* f = &f_ee_[3 * r.row];
-        for (int a = 0; a < 3; ++a) {  // the ideal wrist sensor (WristSensor.measure): its range
-          if (f[a] > b.saturation[a]) f[a] = b.saturation[a];
-          else if (f[a] < -b.saturation[a]) f[a] = -b.saturation[a];
-        }
-        observation_row(o, f, r.row, r.terms.p.data(), r.terms.twist.data());
+        b.wrist.measure(r.row, f);  // WristSensor.measure
+        double turned[3];
+        const double* off0 = b.turn.offset(&b.offset0[3 * r.row], b.turn.on ? qpos_[yaw_.qpos] : 0.0, turned);
+        observation_row(o, f, r.row, r.terms.p.data(), r.terms.twist.data(), off0);
       }
       clip_observations(obs);
       double plan[3], plan_v[3];
@@ -848,6 +853,12 @@ class FastLoop {
   }
 
   int n_robots() const { return static_cast<int>(robots_.size()); }
+
+  // The Book's wrist sensor counts this episode, one entry per robot (WristBook::state).
+  py::dict book_wrist_state() const {
+    if (!book_.on) throw std::runtime_error("book_wrist_state before set_book");
+    return book_.wrist.state();
+  }
 
   // The time after the last completed tick of the last run (also when it raised).
   double time_reached() const { return time_reached_; }
@@ -1054,13 +1065,15 @@ class FastLoop {
   }
 
   // TaskRules.observation_row: one robot's row of the standard layout (wrist force, reported
-  // v_h, ee-to-human offset from its start, ee velocity, the action, the motion capture's age).
-  void observation_row(double* o, const double* f, int row, const double* p_ee, const double* v_ee) {
+  // v_h, ee-to-human offset from its start offset0 (3,), ee velocity, the action, the motion
+  // capture's age).
+  void observation_row(double* o, const double* f, int row, const double* p_ee, const double* v_ee,
+                       const double* offset0) {
     auto& b = book_;
     for (int a = 0; a < 3; ++a) {
       o[b.s_f + a] = f[a];
       o[b.s_vh + a] = b.delivered[a];
-      o[b.s_off + a] = (p_ee[a] - p_h_[a]) - b.offset0[3 * row + a];
+      o[b.s_off + a] = (p_ee[a] - p_h_[a]) - offset0[a];
       o[b.s_vee + a] = v_ee[a];
       o[b.s_prev + a] = v_d_[3 * row + a];
     }
@@ -1863,6 +1876,7 @@ PYBIND11_MODULE(_fast_loop, m) {
       .def("read_states", &FastLoop::read_states)
       .def("read_poses", &FastLoop::read_poses)
       .def("set_book", &FastLoop::set_book)
+      .def("book_wrist_state", &FastLoop::book_wrist_state)
       .def("set_sensors", &FastLoop::set_sensors)
       .def("read_sensors", &FastLoop::read_sensors)
       .def("set_profiling", &FastLoop::set_profiling)

@@ -285,6 +285,13 @@ class CompiledLoop:
         self.prepare_run()
         self._loop.set_book(book)
 
+    def book_wrist_state(self) -> dict[str, np.ndarray]:
+        """The compiled bookkeeping's wrist sensor counts in this episode, one entry per robot:
+        ``samples``, ``saturated_samples``, ``saturated_axis_samples``, ``spikes`` (int64) and
+        ``drift_magnitude``, ``max_drift_magnitude`` [N] (``WristSensor``'s attributes of the
+        same names; ``book_wrist.hpp``). Raises RuntimeError before :meth:`set_book`."""
+        return dict(self._loop.book_wrist_state())
+
     def set_path(self, path: PathPlan) -> None:
         table = path.plan_table()
         if table.segments is not None:  # the paper's minimum-jerk schedule, evaluated as in path.py

@@ -39,6 +39,11 @@ Randomness comes only from the generator passed to :meth:`WristSensor.reset`: th
 independent child generators (drift, noise, spikes) are spawned from it, which advances its
 seed sequence but draws nothing from its stream, so enabling one fault does not change the
 others' draws (the same convention as :class:`cocarry_env.sensing.mocap.MotionCapture`).
+The batched env's compiled bookkeeping runs :meth:`WristSensor.measure`'s arithmetic in C++
+(``cocarry_env/loop/book_wrist.hpp``) on an episode's draws taken at the reset from the same
+streams in the same order (:meth:`WristSensor.compiled_state`). :meth:`WristSensor.retare` has
+no caller in the env or the controllers (a user's model may call it); the batched env's copies
+keep no Python sensor to call it on, so the compiled one has no re-tare.
 
 Example::
 
@@ -54,6 +59,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -237,6 +243,78 @@ class WristSensor:
         """Norm of the current bias [N]: how far the tare has drifted."""
         b = self._bias
         return math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+
+    def compiled_state(self, n_samples: int, dt: float) -> dict[str, Any]:
+        """This sensor's state now and the randomness of its next ``n_samples`` samples, for the
+        batched env's compiled bookkeeping (``cocarry_env/loop/book_wrist.hpp``, which then runs
+        :meth:`measure`'s arithmetic; this model draws no more in the episode).
+
+        Each stream is drawn in the order :meth:`measure` draws it, sample by sample at the
+        fixed period ``dt``: the drift's and the noise's normal draws already scaled (as
+        :meth:`measure` scales them), and the spikes' decisions simulated (a uniform per sample,
+        three normals after each hit), kept as the samples that get one and their vectors.
+
+        Args:
+            n_samples: samples to draw for, >= 0 (more than the episode takes is harmless).
+            dt: the sample period [s], > 0.
+
+        Returns:
+            ``bias`` (3,) [N], ``hist`` (9,) the filter's last three samples [N] and
+            ``n_hist``, the counters (``samples``, ``saturated_samples``,
+            ``saturated_axis_samples``, ``spikes``, ``max_drift``), ``horizon``
+            (``n_samples``; 0 for a sensor that draws nothing), ``drift`` and ``noise``
+            (n_samples, 3) [N] (empty when off),
+            ``spike_at`` (m,) int64 sample indices from the next one and ``spike`` (m, 3) [N].
+        """
+        if not self._ready:
+            raise SimulationError("WristSensor.compiled_state() called before reset()")
+        cfg, n = self.config, int(n_samples)
+        empty = np.zeros((0, 3))
+        drift = noise = empty
+        if cfg.bias_drift_rate > 0.0:
+            drift = self._drift_rng.standard_normal((n, 3))
+            drift *= cfg.bias_drift_rate * math.sqrt(dt)
+        if cfg.noise_std > 0.0:
+            noise = self._noise_rng.standard_normal((n, 3))
+            noise *= cfg.noise_std
+        spike_at, spikes = self._spike_draws(n, dt) if self._spiky else ([], [])
+        random = cfg.bias_drift_rate > 0.0 or cfg.noise_std > 0.0 or self._spiky
+        return {"bias": self._bias.tolist(), "hist": self._hist.ravel().tolist(), "n_hist": self._n_hist,
+                "samples": self.samples, "saturated_samples": self.saturated_samples,
+                "saturated_axis_samples": self.saturated_axis_samples, "spikes": self.spikes,
+                "max_drift": self.max_drift_magnitude, "horizon": n if random else 0, "drift": drift,
+                "noise": noise,
+                "spike_at": np.array(spike_at, dtype=np.int64),
+                "spike": np.array(spikes, dtype=float).reshape(-1, 3)}
+
+    def _spike_draws(self, n: int, dt: float) -> tuple[list[int], list[np.ndarray]]:
+        """The next ``n`` samples' spikes as :meth:`measure` would draw them: which samples get
+        one and its vector [N]. The uniforms come in blocks; at a hit the stream is rewound to
+        the block's start and replayed up to the hit, so the normals after it are the ones
+        :meth:`measure` would draw."""
+        cfg, rng = self.config, self._spike_rng
+        p = -math.expm1(-cfg.spike_rate * dt)
+        at: list[int] = []
+        vectors: list[np.ndarray] = []
+        k = 0
+        while k < n:
+            start = rng.bit_generator.state
+            u = rng.random(min(n - k, 1024))
+            hits = np.flatnonzero(u < p)
+            if not hits.size:
+                k += len(u)
+                continue
+            j = int(hits[0])
+            rng.bit_generator.state = start
+            rng.random(j + 1)
+            d = rng.standard_normal(3)
+            norm = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            if norm > 0.0:
+                d *= cfg.spike_magnitude / norm
+                at.append(k + j)
+                vectors.append(d)
+            k += j + 1
+        return at, vectors
 
     def measure(self, f_true: np.ndarray, dt: float, out: np.ndarray) -> np.ndarray:
         """One policy step: the sensor's reading of the true force.
