@@ -108,3 +108,19 @@ def test_wrist_faults_and_turns_no_longer_need_python_bookkeeping():
     cfg = build_config("straps", ("moca",), **{**COMPILED, "wrist_faults": ALL_FAULTS, "human": TURN})
     assert cfg.scene.human.has_yaw_joint and not cfg.wrist_faults.is_ideal
     assert python_bookkeeping_reason(cfg, infos=False) is None
+
+
+def test_the_wrist_counts_and_the_turn_refuse_what_cannot_be():
+    """wrist_state() before the first reset refuses; a book that turns the offsets in a scene
+    without the torso's yaw joint is refused by the loop, naming it."""
+    from cocarry_env.envs.batched import _book
+    from cocarry_env.errors import ActionError
+
+    batch = BatchedCoCarryEnv("straps", 1, num_threads=1, team="moca", **COMPILED)
+    with pytest.raises(ActionError, match="before the first reset"):
+        batch.wrist_state()
+    batch.reset(seed=0)
+    assert batch.wrist_state()["samples"].tolist() == [[1]]  # the reset's sample
+    env = batch.envs[0]
+    with pytest.raises(ValueError, match="turns without the torso's yaw joint"):
+        env.inner_loop.set_book({**_book(env), "turns": True})
