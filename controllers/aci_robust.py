@@ -256,6 +256,11 @@ class RobustReferenceGenerator:
         """The fixed sample time [s], or None before the first update."""
         return self._dt
 
+    @property
+    def n_samples(self) -> int | None:
+        """Samples in each window, round(window / dt), or None before dt is known."""
+        return None if self._dt is None else self._win_adm.n  # type: ignore[union-attr]
+
     def update(
         self, v_adm: np.ndarray, v_h: np.ndarray, dt: float, v_h_age: float = 0.0
     ) -> np.ndarray:
