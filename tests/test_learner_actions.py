@@ -69,6 +69,24 @@ def test_bad_learners_and_actions_are_refused_with_the_valid_names():
         team.actions([[0.0, 0.0, 0.0], [0.0, 0.0, np.nan]])
 
 
+def _check_against_singles(batch, batched, singles, *, steps, width, seed):
+    """Copy k of ``batched`` reset with seed k acts as the one-env adapter ``singles[k]`` for
+    the same random learned actions (to the compiled policies' 1e-12); the last actions."""
+    batched.reset(seed=list(range(len(singles))))
+    for k, team in enumerate(singles):
+        team.reset(seed=k)
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        learned = rng.uniform(-1.2, 1.2, (len(singles), width))
+        u = batched.actions(learned)
+        for k, team in enumerate(singles):
+            want = team.actions(learned[k])
+            np.testing.assert_allclose(u[k], [want[a] for a in batch.agents], rtol=0, atol=1e-12)
+            team.obs = team.env.step(want)[0]
+        batched.obs = batch.step(u)[0]
+    return u
+
+
 @pytest.mark.skipif(not fast_loop.available(), reason="the compiled loop is not built")
 def test_the_batched_adapter_gives_the_one_env_adapters_actions():
     """Copy k of a batch, its ACIs compiled, acts as one env reset with seed k through the
@@ -79,18 +97,7 @@ def test_the_batched_adapter_gives_the_one_env_adapters_actions():
     batch = BatchedCoCarryEnv("straps", 2, num_threads=1, autoreset_mode="next_step", **over)
     batched = BatchedLearnerActions(batch, "moca_0", residual=True)
     singles = [LearnerActions(make("straps", **over), "moca_0", residual=True) for _ in range(2)]
-    batched.reset(seed=[0, 1])
-    for k, team in enumerate(singles):
-        team.reset(seed=k)
-    rng = np.random.default_rng(1)
-    for _ in range(5):
-        learned = rng.uniform(-1.2, 1.2, (2, 3))
-        v_d = batched.actions(learned)
-        for k, team in enumerate(singles):
-            want = team.actions(learned[k])
-            np.testing.assert_allclose(v_d[k], [want[a] for a in batch.agents], rtol=0, atol=1e-12)
-            team.obs = team.env.step(want)[0]
-        batched.obs = batch.step(v_d)[0]
+    _check_against_singles(batch, batched, singles, steps=5, width=3, seed=1)
     with pytest.raises(ActionError, match=r"shape \(2, 2, 3\), expected \(2, 1, 3\) or \(2, 3\)"):
         batched.actions(np.zeros((2, 2, 3)))
     batch.close()
@@ -116,3 +123,43 @@ def test_the_sb3_team_stepper_learns_in_the_angular_mode_on_aci_rot():
         obs, *_ = stepper.step(np.zeros((2, 6)))
         ref, *_ = env.step({a: p.act(ref[a]) for a, p in policies.items()})
     stepper.close()
+
+
+class _StackedEnvs:
+    """A stand-in for a twist_angular BatchedCoCarryEnv (which another change brings): n
+    CoCarryEnvs stepped one by one behind the batch's attributes, no autoreset."""
+
+    autoreset_mode = "disabled"
+
+    def __init__(self, envs):
+        self.envs = envs
+        first = envs[0]
+        self.agents, self.config, self.dt = list(first.possible_agents), first.config, first.dt
+        self.n_envs, self.n_agents, self.obs_dim = len(envs), len(self.agents), first.obs_size
+        self.single_observation_space = first.observation_space(self.agents[0])
+        self.resetting = np.zeros(self.n_envs, dtype=bool)
+
+    def _stack(self, obs):
+        return np.stack([[o[a] for a in self.agents] for o in obs])
+
+    def reset(self, seed, options=None):
+        return self._stack([e.reset(seed=s)[0] for e, s in zip(self.envs, seed, strict=True)]), {}
+
+    def step(self, actions):
+        out = [e.step(dict(zip(self.agents, u, strict=True)))
+               for e, u in zip(self.envs, actions, strict=True)]
+        ended = np.array([bool(o[2][self.agents[0]]) for o in out])
+        return self._stack([o[0] for o in out]), None, ended, ended, {}
+
+
+@pytest.mark.skipif(not fast_loop.available(), reason="the compiled loop is not built")
+def test_the_batched_adapter_runs_compiled_aci_rot_in_the_angular_mode():
+    """With twist_angular the batched adapter's other robots and residuals are compiled
+    aci_rot slots, its actions 6 wide: the one-env adapter's (Python aci_rot), to 1e-12."""
+    over = {"action_mode": "twist_angular", "max_cycles": 8}
+    batch = _StackedEnvs([make("closet", **over) for _ in range(2)])
+    batched = BatchedLearnerActions(batch, "moca_0", residual=True)
+    assert batched.action_space.shape == (6,) and batched._aci.names == ("aci_rot",) * 4
+    singles = [LearnerActions(make("closet", **over), "moca_0", residual=True) for _ in range(2)]
+    u = _check_against_singles(batch, batched, singles, steps=6, width=6, seed=2)
+    assert u.shape == (2, 2, 6) and np.abs(u[:, :, 5]).max() > 0  # omega_d did move

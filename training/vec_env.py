@@ -416,7 +416,7 @@ class BatchedSharedPolicyVecEnv(VecEnv):
         self.residual = bool(residual)
         # Every robot learns; with residual each one's compiled ACI is added to its action.
         self.team_actions = BatchedLearnerActions(batch, residual=residual)
-        self._actions = np.zeros((self.n_copies, self.n_agents, 3))
+        self._actions = np.zeros((self.n_copies, self.n_agents, self.team_actions.action_space.shape[0]))
         self.closed = False
         super().__init__(self.n_copies * self.n_agents, self.team_actions.observation_space,
                          self.team_actions.action_space)
@@ -433,7 +433,7 @@ class BatchedSharedPolicyVecEnv(VecEnv):
         return self._flat(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=float).reshape(self.n_copies, self.n_agents, 3)
+        self._actions = np.asarray(actions, dtype=float).reshape(self._actions.shape)  # 3 or 6 wide
 
     def step_wait(self):
         obs, rewards, terms, truncs, extra = self.team_actions.step(self._actions)

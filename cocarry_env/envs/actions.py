@@ -19,8 +19,9 @@ Gymnasium env and its batched twin, the stable-baselines3 VecEnvs, the RLlib env
 * :class:`LearnerActions`: the learners of one :class:`~cocarry_env.envs.parallel.CoCarryEnv`
   (Python policies: any scenario, any action mode but ``joint``).
 * :class:`BatchedLearnerActions`: the learners of every copy of a
-  :class:`~cocarry_env.envs.batched.BatchedCoCarryEnv`, every ACI compiled
-  (:class:`~cocarry_env.loop.builtin_policies.BuiltinPolicies`) and run in one call per step.
+  :class:`~cocarry_env.envs.batched.BatchedCoCarryEnv`, every default policy (``aci``, or
+  ``aci_rot``) compiled (:class:`~cocarry_env.loop.builtin_policies.BuiltinPolicies`) and run
+  in one call per step.
 """
 
 from __future__ import annotations
@@ -189,14 +190,17 @@ class LearnerActions:
 class BatchedLearnerActions:
     """The learners of every copy of a batch, with every ACI compiled and run in one call.
 
-    In every copy the same robots learn; the others run ACI, and with ``residual`` the
-    learners' actions are added to their own ACI's. A copy's ACIs are brought to rest when a
-    new episode starts in it (at the step that resets it, under either autoreset mode), and
-    a copy reset by a ``next_step`` step neither reads its actions nor updates its ACIs, as
-    the batch ignores them.
+    In every copy the same robots learn; the others run the env's default policy (ACI, or
+    ``aci_rot`` with ``action_mode="twist_angular"``: :func:`~cocarry_env.envs.agents.default_policy`,
+    compiled by :meth:`~cocarry_env.loop.builtin_policies.BuiltinPolicies.from_policies`), and
+    with ``residual`` the learners' actions are added to their own. A copy's ACIs are brought
+    to rest when a new episode starts in it (at the step that resets it, under either
+    autoreset mode), and a copy reset by a ``next_step`` step neither reads its actions nor
+    updates its ACIs, as the batch ignores them. Actions are 3 wide (``v_d``), or 6 (``[v_d,
+    omega_d]``) with ``twist_angular``.
 
     Args:
-        batch: the :class:`~cocarry_env.envs.batched.BatchedCoCarryEnv` (twist actions only).
+        batch: the :class:`~cocarry_env.envs.batched.BatchedCoCarryEnv`.
         learners: the learning agents (default: every robot), in the order of the columns
             of the learned actions.
         residual: add each learner's scaled action to its own ACI's.
@@ -217,10 +221,13 @@ class BatchedLearnerActions:
                 if self.residual or j not in self._cols]
         self._copy_of = np.array([k for k, _ in rows], dtype=int)
         self._agent_of = np.array([j for _, j in rows], dtype=int)
-        controls = [batch.config.control_for(batch.agents[j]) for _, j in rows]
-        self._aci = (BuiltinPolicies(batch.dt, [("aci", c.admittance, c.aci) for c in controls])
-                     if rows else None)
-        self.observation_space, self.action_space = learner_spaces(batch.single_observation_space)
+        first = batch.envs[0]  # every copy runs one config: its default policy is theirs
+        self.angular = bool(first.angular)
+        self._width = 6 if self.angular else 3
+        policies = {j: default_policy(first, batch.agents[j]) for j in set(self._agent_of.tolist())}
+        self._aci = BuiltinPolicies.from_policies([policies[j] for _, j in rows]) if rows else None
+        self.observation_space, self.action_space = learner_spaces(batch.single_observation_space,
+                                                                   self.angular)
         self.obs = np.zeros((batch.n_envs, batch.n_agents, batch.obs_dim))
 
     def reset(self, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -231,21 +238,22 @@ class BatchedLearnerActions:
         return self.obs, infos
 
     def actions(self, learned: np.ndarray) -> np.ndarray:
-        """The batch's actions (n_envs, n_agents, 3) [m/s] for the learners' at the latest
-        observations; updates the ACIs of the copies the next step does not reset.
+        """The batch's actions (n_envs, n_agents, k) [m/s, rad/s] for the learners' at the
+        latest observations (k = 3, or 6 with ``twist_angular``); updates the ACIs of the
+        copies the next step does not reset.
 
         Args:
-            learned: (n_envs, n_learners, 3) in [-1, 1] (clipped); (n_envs, 3) when there is
+            learned: (n_envs, n_learners, k) in [-1, 1] (clipped); (n_envs, k) when there is
                 one learner.
 
         Raises:
             ActionError: a shape other than those, or a NaN.
         """
-        n = self.batch.n_envs
-        single = (n, 3) if len(self.learners) == 1 else None
-        a = _checked(learned, (n, len(self.learners), 3), single)
-        v_d = np.zeros((n, self.batch.n_agents, 3))
-        v_d[:, self._cols] = scale_actions(a)
+        n, k = self.batch.n_envs, self._width
+        single = (n, k) if len(self.learners) == 1 else None
+        a = _checked(learned, (n, len(self.learners), k), single)
+        v_d = np.zeros((n, self.batch.n_agents, k))
+        v_d[:, self._cols] = scale_actions(a, self.angular)
         if self._aci is not None:
             live = ~self.batch.resetting[self._copy_of]
             slots = (self._copy_of, self._agent_of)

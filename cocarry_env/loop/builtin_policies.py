@@ -71,7 +71,8 @@ BUILTIN_POLICY_NAMES: tuple[str, ...] = ("admittance", "aci", "aci_robust", "aci
 _POLICY_CLASSES: dict[type, str] = {AdmittancePolicy: "admittance", ACIPolicy: "aci",
                                     RobustACIPolicy: "aci_robust", ACIRotationPolicy: "aci_rot"}
 
-Slot = tuple[str, AdmittanceConfig | None, Any] | tuple[str, AdmittanceConfig | None, Any, RotationConfig | None]
+Slot = (tuple[str, AdmittanceConfig | None, Any]
+        | tuple[str, AdmittanceConfig | None, Any, RotationConfig | None])
 
 
 def _filter_and_index(dt: float, admittance: AdmittanceConfig | None,
