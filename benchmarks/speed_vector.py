@@ -53,17 +53,18 @@ def _state(env) -> np.ndarray:
 def batched_ticks(scenario: str, n_envs: int, threads: int, policy_hz: float, seconds: float) -> dict:
     """Ticks/s per thread of the batched env with the compiled ACI on every robot, and the
     tick over a raw ``mj_step`` of the same (settled) model measured in the same call."""
+    from cocarry_env.envs.agents import default_policy
     from cocarry_env.envs.batched import BatchedCoCarryEnv
     from cocarry_env.loop.builtin_policies import BuiltinPolicies
 
     batch = BatchedCoCarryEnv(scenario, n_envs, num_threads=threads, team=TEAM, policy_hz=policy_hz)
     obs, _ = batch.reset(seed=0)
     cfg = batch.config
-    controls = [cfg.control_for(a) for a in batch.agents]
-    aci = BuiltinPolicies(batch.dt, [("aci", c.admittance, c.aci) for c in controls] * n_envs)
+    # Every robot's default policy (aci; aci_rot with twist_angular), compiled.
+    aci = BuiltinPolicies.from_policies([default_policy(batch.envs[0], a) for a in batch.agents] * n_envs)
     raw = _raw_step_us(batch.envs[0])
     steps = int(round(seconds * policy_hz))
-    shape = (n_envs, batch.n_agents, 3)
+    shape = (n_envs, batch.n_agents, aci.width)
     # The C++ share: the runner's threaded calls (ticks, sensing and, with the compiled
     # bookkeeping, the whole step in one call).
     in_cpp = {"t": 0.0}

@@ -40,3 +40,20 @@ def test_speed_benchmark_reports_every_target(tmp_path):
             assert "rl extra" in batched["targets"]["ppo_ge_5000_robot_steps_per_s"]["why"]
         else:
             assert batched["ppo_robot_steps_per_s"]["batched"]["median"] > 0
+
+
+def test_policy_benchmark_times_every_compiled_policy_against_its_python_loop():
+    import pytest
+
+    from cocarry_env.loop import compiled as fast_loop
+
+    if not fast_loop.available():
+        pytest.skip("the compiled loop is not built")
+    from benchmarks.speed_policies import NAMES, measure
+    from cocarry_env.loop.builtin_policies import BUILTIN_POLICY_NAMES
+
+    result = measure(n_slots=4, n_steps=20, repeats=1)
+    assert set(result) == set(NAMES) == set(BUILTIN_POLICY_NAMES)
+    for r in result.values():
+        assert r["compiled_us"] > 0 and r["python_us"] > 0 and r["n_slots"] == 4
+        assert r["speedup"] == r["python_us"] / r["compiled_us"]
