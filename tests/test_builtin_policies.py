@@ -80,7 +80,8 @@ def _observations(n_steps: int, seed: int, extra: int = 0) -> np.ndarray:
     if extra >= ANGULAR_OBS_SIZE:
         tau = rng.normal(0, 0.5, (n_steps, 3)) + 2.0 * np.sin(t * 0.4)[:, None]
         obs[:, ANGULAR_OBS_SLICES["tau_ee_world"]] = tau
-        turning = (np.cos(t * 0.9) > 0.2) * (0.6 * np.sin(t * 0.3) + rng.normal(0, 0.05, n_steps))
+        # Turns up to 1.5 rad/s: past OMEGA_D_LIMIT, so the integrated yaw's clip binds.
+        turning = (np.cos(t * 0.9) > 0.2) * (1.5 * np.sin(t * 0.3) + rng.normal(0, 0.05, n_steps))
         obs[:, ANGULAR_OBS_SLICES["omega_h_z"].start] = turning
         obs[:, ANGULAR_OBS_SLICES["r_ee_human"]] = [0.9, -0.4, 0.1] + rng.normal(0, 0.01, (n_steps, 3))
         obs[:, ANGULAR_OBS_SLICES["f_tare_world"]] = [3.0, -5.0, -20.0]
