@@ -212,7 +212,7 @@ def throughput(args: argparse.Namespace) -> dict[str, Any]:
         team = BatchedLearnerActions(batch, residual=True)  # every robot's ACI, as in training
         team.reset(seed=0)
         n = max(1, args.timesteps // (batch.n_envs * batch.n_agents))
-        zeros = np.zeros((batch.n_envs, batch.n_agents, 3))
+        zeros = np.zeros((batch.n_envs, batch.n_agents, team.action_space.shape[0]))
         t0 = time.perf_counter()
         for _ in range(n):
             team.step(zeros)
