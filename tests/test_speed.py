@@ -66,3 +66,20 @@ def test_every_scenario_table_says_which_bookkeeping_each_row_ran(tmp_path):
     assert all(r["batched_tick_over_mj_step"] > 0 < r["single_tick_over_mj_step"] for r in table["rows"])
     worst = max(r["batched_tick_over_mj_step"] for r in table["rows"])
     assert table["targets"]["every_scenario_batched_le_1.5x"] == {"value": worst, "met": worst <= 1.5}
+
+
+def test_policy_benchmark_times_every_compiled_policy_against_its_python_loop():
+    import pytest
+
+    from cocarry_env.loop import compiled as fast_loop
+
+    if not fast_loop.available():
+        pytest.skip("the compiled loop is not built")
+    from benchmarks.speed_policies import NAMES, measure
+    from cocarry_env.loop.builtin_policies import BUILTIN_POLICY_NAMES
+
+    result = measure(n_slots=4, n_steps=20, repeats=1)
+    assert set(result) == set(NAMES) == set(BUILTIN_POLICY_NAMES)
+    for r in result.values():
+        assert r["compiled_us"] > 0 and r["python_us"] > 0 and r["n_slots"] == 4
+        assert r["speedup"] == r["python_us"] / r["compiled_us"]
