@@ -85,13 +85,16 @@ def test_a_clipped_row_counts_once_and_the_offset_is_from_the_start():
 
 
 def test_the_compiled_book_mirrors_every_rule_by_name():
-    """Each rule the module docstring lists has a C++ function of the same name whose comment
-    names the Python one, called from book_step in the docstring's order."""
+    """Each rule the module docstring lists has a C++ function of the same name (in the loop or
+    a header beside it) whose comment names the Python one, called from book_step in the
+    docstring's order."""
     doc = (ROOT / "cocarry_env/task/rules.py").read_text()
     listed = re.findall(r":meth:`TaskRules\.(\w+)`\s+``(\w+)``", doc)
-    assert len(listed) == 7
-    cpp = (ROOT / "cocarry_env/loop/_fast_loop.cpp").read_text()
+    assert len(listed) == 8
+    loop = ROOT / "cocarry_env/loop"
+    cpp = (loop / "_fast_loop.cpp").read_text()
     body = cpp[cpp.index("double book_step("):cpp.index("void read_poses()")]
+    cpp += "".join(h.read_text() for h in sorted(loop.glob("*.hpp")))  # the Book's parts beside it
     calls = []
     for python, name in listed:
         assert python == name

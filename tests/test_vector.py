@@ -47,17 +47,18 @@ def _assert_info_close(batch_info, info):
             np.testing.assert_allclose(b, s, rtol=0, atol=1e-9, err_msg=key)
 
 
-def _run_against(batch, singles, seed=0):
+def _run_against(batch, singles, seed=0, actions=None):
     """Step the batch and the single envs with the same random actions until every copy's
     episode ends, asserting the same observations, rewards, flags, reasons, reward parts and
-    clip counts (and infos, when the batch has them), to 1e-9. Returns the steps, the last
-    termination and truncation flags."""
+    clip counts (and infos, when the batch has them), to 1e-9; ``actions(rng, n_envs,
+    n_agents)`` draws them (default: twist actions). Returns the steps, the last termination
+    and truncation flags."""
     agents = batch.agents
     rng = np.random.default_rng(seed)
     ended = np.zeros(len(singles), bool)
     steps = 0
     while not ended.all():
-        a = _actions(rng, len(singles), len(agents))
+        a = (actions or _actions)(rng, len(singles), len(agents))
         obs, rew, term, trunc, extra = batch.step(a)
         steps += 1
         for k, env in enumerate(singles):
@@ -161,7 +162,7 @@ def test_bad_actions_are_refused_and_change_nothing():
     ({"n_envs": 0}, "n_envs must be an integer >= 1"),
     ({"num_threads": 0}, "num_threads must be an integer >= 1"),
     ({"autoreset_mode": "later"}, "autoreset_mode must be one of"),
-    ({"action_mode": "joint"}, "EnvConfig.action_mode: the batched env takes twist actions only"),
+    ({"action_mode": "joint"}, "EnvConfig.action_mode: the batched env takes 'twist' or 'twist_angular'"),
     ({"backend": "python"}, "EnvConfig.backend: the batched env steps the compiled loop"),
 ])
 def test_unsupported_settings_are_refused(kwargs, match):
@@ -311,7 +312,6 @@ def test_compiled_bookkeeping_runs_the_single_envs_episodes(team, over):
 
 @pytest.mark.parametrize(("over", "infos", "reason"), [
     ({}, True, "infos=True"),
-    ({"mocap": MocapConfig(dropout_rate=1.0)}, False, "EnvConfig.mocap faults"),
     ({"wrist_sensor": WristSensorConfig(noise_std=0.5)}, False, "EnvConfig.wrist_faults"),
     ({"protective_stop": True}, False, "EnvConfig.protective_stop"),
 ])
@@ -321,7 +321,6 @@ def test_what_the_compiled_bookkeeping_leaves_to_python(over, infos, reason):
 
 
 @pytest.mark.parametrize(("options", "match"), [
-    ({"mocap": MocapConfig(freeze_rate=1.0)}, "reset option mocap: the batched env's compiled bookkeeping"),
     ({"wrist_noise_std": 0.5}, "reset option wrist_noise_std: the batched env's compiled bookkeeping"),
 ])
 def test_compiled_bookkeeping_refuses_noisy_reset_options(options, match):

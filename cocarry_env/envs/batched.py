@@ -8,12 +8,12 @@ runs in C++ with the GIL released, over ``num_threads`` worker threads
 (:class:`cocarry_env.loop.compiled.BatchRunner`), in one of two ways (:attr:`BatchedCoCarryEnv.bookkeeping`):
 
 - ``"compiled"`` (wherever :func:`python_bookkeeping_reason` finds nothing against it: no infos,
-  a fault-free motion capture without yaw-rate noise, the noise-free wrist sensor, no scanner,
-  no protective stop, no torso yaw joint): each copy's ticks, a kinematics-only sensing pass and
-  the env's per-step bookkeeping (the motion capture with its velocity noise, the wrist
-  sensor's range, the observation rows, the divergence check, the drop test, the truncation,
-  the reward and its parts) in one dispatch, ``_fast_loop.cpp``'s Book, checked against the
-  Python code it mirrors. The copies' Python sensor models, ``safety`` monitors, limit and
+  the noise-free wrist sensor, no scanner, no protective stop, no torso yaw joint): each copy's
+  ticks, a kinematics-only sensing pass and the env's per-step bookkeeping (the whole motion
+  capture: sampling, velocity and yaw-rate noise, dropouts and freezes, latency; the wrist
+  sensor's range, the observation rows with the angular extension's entries, the divergence
+  check, the drop test, the truncation, the reward and its parts) in one dispatch,
+  ``_fast_loop.cpp``'s Book (``book_mocap.hpp``), checked against the Python code it mirrors. The copies' Python sensor models, ``safety`` monitors, limit and
   contact counters, ``observation_rows`` and ``robots[i].state`` are then not kept between
   resets.
 - ``"python"``: the ticks, then the loop's sensing, in C++; then in Python, per copy, the
@@ -24,7 +24,8 @@ Both run the task's rules of :class:`cocarry_env.task.rules.TaskRules` (the comp
 C++ mirror). :meth:`BatchedCoCarryEnv.step` before the first :meth:`BatchedCoCarryEnv.reset`
 raises ActionError.
 Arrays: actions ``(n_envs, n_agents, 3)`` (the twist ``v_d`` [m/s], clipped to ``V_D_LIMIT``
-and counted as the env counts clips), observations ``(n_envs, n_agents, obs_dim)`` float64,
+and counted as the env counts clips; with ``action_mode="twist_angular"`` ``(n_envs, n_agents,
+6)``: ``[v_d, omega_d]``, ``omega_d`` [rad/s] clipped to ``OMEGA_D_LIMIT``), observations ``(n_envs, n_agents, obs_dim)`` float64,
 rewards ``(n_envs, n_agents)``, terminations and truncations ``(n_envs,)`` (a copy's agents
 end together). Infos only when asked for (``infos=True``): one list per copy of the env's
 per-agent info dicts. Without them the copies skip what only the infos report (contact and
@@ -57,7 +58,10 @@ Not supported (refused at construction with a ConfigError naming the field): ``a
 compiled loop), and rendering. Base obstacle avoidance runs in the compiled loop; its scanner
 (``EnvConfig.lidar``) keeps the bookkeeping in Python (:func:`python_bookkeeping_reason`). A
 batch with the compiled bookkeeping refuses (ConfigError at the reset) reset options that bring
-what it does not model: ``mocap`` with faults or yaw-rate noise, ``wrist_noise_std`` > 0.
+what it does not model: ``wrist_noise_std`` > 0 (a ``mocap`` option, faults and noise included,
+is taken). Faults scheduled on a copy's ``mocap`` after its reset (``schedule_dropout``,
+``freeze``) reach only the Python bookkeeping: the compiled one takes the episode's fault
+windows at the reset (:meth:`MotionCapture.fault_windows`).
 """
 
 from __future__ import annotations
@@ -75,7 +79,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from cocarry_env.config.env import EnvConfig
-from cocarry_env.envs.actions import V_D_LIMIT, BatchedLearnerActions
+from cocarry_env.envs.actions import BatchedLearnerActions, action_bounds
 from cocarry_env.envs.parallel import CoCarryEnv
 from cocarry_env.errors import ActionError, ConfigError, SimulationError
 from cocarry_env.loop.compiled import BatchRunner
@@ -93,13 +97,12 @@ _CODES = (None, None, "object_dropped", "physics_diverged")  # BatchRunner.step'
 def python_bookkeeping_reason(config: EnvConfig, infos: bool) -> str | None:
     """Why a batch of ``config`` keeps the per-step bookkeeping in Python (each copy's
     CoCarryEnv code, under the GIL), or None where the compiled one runs it (``_fast_loop.cpp``'s
-    Book: fault-free motion capture (velocity noise included, its draws taken at each reset),
-    the noise-free wrist sensor, no scanner, no protective stop, no torso yaw joint, no infos)."""
-    mocap, faults = config.mocap, WristFaults.resolve(config.wrist_faults, config.wrist_sensor)
+    Book: any motion capture (its noise draws and fault windows taken at each reset), either
+    twist action mode, the noise-free wrist sensor, no scanner, no protective stop, no torso yaw
+    joint, no infos)."""
+    faults = WristFaults.resolve(config.wrist_faults, config.wrist_sensor)
     reasons = [
         (infos, "infos=True"),
-        (mocap.yaw_rate_noise_std > 0, "EnvConfig.mocap.yaw_rate_noise_std"),
-        (mocap.dropout_rate > 0 or mocap.freeze_rate > 0, "EnvConfig.mocap faults"),
         (not faults.is_ideal, "EnvConfig.wrist_faults (or wrist_sensor.noise_std)"),
         (config.lidar is not None, "EnvConfig.lidar"),
         (config.protective_stop, "EnvConfig.protective_stop"),
@@ -110,8 +113,14 @@ def python_bookkeeping_reason(config: EnvConfig, infos: bool) -> str | None:
 
 def _book(env: CoCarryEnv) -> dict[str, Any]:
     """A copy's constants and episode state for the compiled bookkeeping (after its reset)."""
-    mocap = {**env.mocap.ring_state(), "draws": env.mocap.noise_draws(env.task.episode_len)}
-    return env.task.compiled_book(env.data, env.object_body, mocap, env.wrist_faults.saturation)
+    m, duration = env.mocap, env.task.episode_len
+    mocap = {**m.ring_state(), "draws": m.noise_draws(duration), "yaw_draws": m.yaw_noise_draws(duration),
+             "faults": m.fault_windows(duration)}
+    torque = [{"row": i, "ft_site": io.ft_site_id, "force_adr": io.ft_adr.start, "torque_adr": io.ft_torque_adr.start,
+               "hand_body": io.hand_body_id, "grasp_site": io.grasp_site_id,
+               "hand_weight": io.hand_weight_world.tolist(), "tau_tare": io.tau_tare_world.tolist(),
+               "f_tare": io.f_tare_world.tolist()} for i, io in enumerate(env.robots)] if env.angular else None
+    return env.task.compiled_book(env.data, env.object_body, mocap, env.wrist_faults.saturation, torque)
 
 
 def _default_threads(n_envs: int) -> int:
@@ -151,9 +160,9 @@ class BatchedCoCarryEnv:
             raise ConfigError(f"overrides {sorted(overrides)} go with a scenario name, not an EnvConfig")
         if not isinstance(config, EnvConfig):
             raise ConfigError(f"config must be an EnvConfig or a scenario name, got {type(config).__name__}")
-        if config.action_mode != "twist":
-            raise ConfigError("EnvConfig.action_mode: the batched env takes twist actions only "
-                              f"(got {config.action_mode!r})")
+        if config.action_mode == "joint":
+            raise ConfigError("EnvConfig.action_mode: the batched env takes 'twist' or 'twist_angular' "
+                              f"actions (got {config.action_mode!r})")
         if config.backend == "python":
             raise ConfigError("EnvConfig.backend: the batched env steps the compiled loop, got 'python'")
         self.config = config = dataclasses.replace(config, backend="compiled")
@@ -167,7 +176,9 @@ class BatchedCoCarryEnv:
         self.autoreset_mode = autoreset_mode
         self.return_infos = bool(infos)
         self.single_observation_space = first.observation_space(self.agents[0])
-        self.single_action_space = spaces.Box(-V_D_LIMIT, V_D_LIMIT, shape=(3,), dtype=np.float64)
+        #: Each robot's action bound, (3,) [m/s], or (6,) [m/s, rad/s] with ``twist_angular``.
+        self.action_bound = action_bounds(first.angular)
+        self.single_action_space = spaces.Box(-self.action_bound, self.action_bound, dtype=np.float64)
         self.num_threads = _default_threads(self.n_envs) if num_threads is None else num_threads
         self._runner = BatchRunner([env.inner_loop for env in self.envs], self.num_threads)
         self._obs = np.zeros((self.n_envs, self.n_agents, self.obs_dim))
@@ -238,11 +249,6 @@ class BatchedCoCarryEnv:
         self._clip_counts[i] = 0
         if self.bookkeeping == "compiled":
             # A reset option may bring what the compiled bookkeeping does not model.
-            m = env.mocap.config
-            if m.yaw_rate_noise_std > 0 or m.dropout_rate > 0 or m.freeze_rate > 0:
-                raise ConfigError("reset option mocap: the batched env's compiled bookkeeping runs the "
-                                  "fault-free motion capture without yaw-rate noise (build the batch with "
-                                  "such an EnvConfig.mocap, or infos=True, for the Python one)")
             if not env.wrist_faults.is_ideal:
                 raise ConfigError("reset option wrist_noise_std: the batched env's compiled bookkeeping "
                                   "runs the noise-free wrist sensor")
@@ -257,7 +263,8 @@ class BatchedCoCarryEnv:
         """One policy step of every copy.
 
         Args:
-            actions: (n_envs, n_agents, 3) ``v_d`` [m/s]; finite (a non-finite or misshapen
+            actions: (n_envs, n_agents, 3) ``v_d`` [m/s], or (n_envs, n_agents, 6) ``[v_d,
+                omega_d]`` [m/s, rad/s] with ``twist_angular``; finite (a non-finite or misshapen
                 array raises ActionError and changes nothing).
 
         Returns:
@@ -295,7 +302,7 @@ class BatchedCoCarryEnv:
         if not self._running.all() and self.autoreset_mode == "disabled":
             raise ActionError(f"copies {np.flatnonzero(~self._running).tolist()} have ended; call reset()")
         active = self._running & ~self._ended
-        clipped = np.clip(a, -V_D_LIMIT, V_D_LIMIT)
+        clipped = np.clip(a, -self.action_bound, self.action_bound)
         was_clipped = (clipped != a).any(axis=2)
         for i in np.flatnonzero(active):
             self.envs[i].take_actions(list(zip(clipped[i], was_clipped[i], strict=True)))
@@ -374,7 +381,7 @@ class BatchedCoCarryEnv:
         if self.autoreset_mode == "disabled" and not self._running.all():
             raise ActionError(f"copies {np.flatnonzero(~self._running).tolist()} have ended; call reset()")
         active = self._running & ~self._ended
-        clipped = np.clip(a, -V_D_LIMIT, V_D_LIMIT)
+        clipped = np.clip(a, -self.action_bound, self.action_bound)
         self._clip_counts += (clipped != a).any(axis=2) & active[:, None]
         rewards, parts, codes = self._rewards, self._parts, self._codes
         rewards.fill(0.0)
@@ -407,13 +414,14 @@ class BatchedCoCarryEnv:
         return self._obs.copy(), rewards.copy(), terms, truncs, extra
 
     def _check_actions(self, actions: Any) -> np.ndarray:
-        shape = (self.n_envs, self.n_agents, 3)
+        shape = (self.n_envs, self.n_agents, len(self.action_bound))
         raw = np.asarray(actions)
         if raw.dtype.kind not in "biuf":
             raise ActionError(f"actions must be real numbers of shape {shape}, got dtype {raw.dtype}")
         a = raw.astype(np.float64, copy=False)
         if a.shape != shape:
-            raise ActionError(f"actions have shape {a.shape}, expected {shape} (n_envs, n_agents, 3)")
+            raise ActionError(f"actions have shape {a.shape}, expected {shape} (n_envs, n_agents, "
+                              f"{'6: v_d, omega_d' if shape[2] == 6 else '3: v_d'})")
         finite = np.isfinite(a).all(axis=2)
         if not finite.all():
             k, j = np.argwhere(~finite)[0]

@@ -105,6 +105,8 @@ Vec vec(const py::object& obj) {
   return Eigen::Map<Vec>(v.data(), static_cast<Eigen::Index>(v.size()));
 }
 
+#include "book_mocap.hpp"  // the Book's motion capture (MocapBook) and angular entries (AngularBook)
+
 pin::SE3 se3(const py::array_t<double>& rotation, const py::array_t<double>& translation) {
   auto R = rotation.unchecked<2>();
   auto p = translation.unchecked<1>();
@@ -310,25 +312,17 @@ struct Yaw {
 //   object_dropped     <- TaskRules.object_dropped
 //   episode_end        <- TaskRules.episode_end (as a code: 0 running, 1 truncated, 2, 3)
 //   reward_parts       <- TaskRules.reward_parts
-// and the sensing models they read: a fault-free motion capture (sensing/mocap.py: sampling on
-// the grid t0 + k / rate, the Ornstein-Uhlenbeck velocity noise from normal draws Python takes
-// from the copy's own noise stream at the reset, the latency's ring buffer) and the ideal wrist
-// sensor (sensing/wrist.py: the clip to its range). Python fills it at every reset (set_book,
-// from TaskRules.compiled_book); tests/test_vector.py checks the episodes against CoCarryEnv's.
+//   angular_row        <- TaskRules.angular_row (AngularBook, action_mode="twist_angular")
+// and the sensing models they read: the motion capture, whole (MocapBook in book_mocap.hpp:
+// sampling on the grid t0 + k / rate, the velocity and yaw-rate noise, dropouts and freezes,
+// the latency's ring buffer, from the draws and fault windows Python takes from the copy's own
+// streams at the reset) and the ideal wrist sensor (sensing/wrist.py: the clip to its range).
+// Python fills it at every reset (set_book, from TaskRules.compiled_book); tests/test_vector.py
+// and tests/test_vector_mocap.py check the episodes against CoCarryEnv's.
 struct Book {
   bool on = false;
-  // Motion capture (MotionCapture's fields of the same names).
-  bool every_tick = false, sent_now = false;
-  double period = 0.0, latency = 0.0, tol = 0.0, t0 = 0.0, t = 0.0, t_delivered = 0.0;
-  long long k_next = 0;
-  std::vector<double> ring_t, ring_v;  // (cap,), (cap, 3)
-  int head = 0, count = 0;
-  double delivered[3] = {0, 0, 0};
-  // Velocity noise (MotionCapture._advance_noise): std > 0 draws from `draws` (n, 3) in order.
-  double noise_std = 0.0, noise_tau = 0.0, t_noise = 0.0;  // noise_tau 0: white per sample
-  double noise[3] = {0, 0, 0};
-  std::vector<double> draws;
-  size_t next_draw = 0;
+  MocapBook mocap;  // MotionCapture
+  AngularBook angular;  // the angular extension's entries (off in twist mode)
   // Observation layout (controllers/observation.py's OBS_SLICES starts) and bounds.
   int obs_dim = 0, s_f = 0, s_vh = 0, s_off = 0, s_vee = 0, s_prev = 0, s_age = 0;
   std::vector<double> low, high, offset0;  // offset0: (n_robots, 3)
@@ -726,36 +720,7 @@ class FastLoop {
   // The batched env's bookkeeping (struct Book): its constants and this episode's state.
   void set_book(const py::dict& b) {
     Book k;
-    k.every_tick = b["every_tick"].cast<bool>();
-    k.sent_now = b["sent_now"].cast<bool>();
-    k.period = b["period"].cast<double>();
-    k.latency = b["latency"].cast<double>();
-    k.tol = b["tol"].cast<double>();
-    k.t0 = b["t0"].cast<double>();
-    k.t = b["t"].cast<double>();
-    k.t_delivered = b["t_delivered"].cast<double>();
-    k.k_next = b["k_next"].cast<long long>();
-    auto ring_t = b["ring_t"].cast<std::vector<double>>();  // oldest first
-    auto ring_v = b["ring_v"].cast<std::vector<double>>();
-    auto delivered = b["delivered"].cast<std::vector<double>>();
-    if (ring_v.size() != 3 * ring_t.size() || delivered.size() != 3)
-      throw std::invalid_argument("set_book: ring buffer or delivered sample misshapen");
-    const size_t cap = std::max<size_t>(b["capacity"].cast<size_t>(), ring_t.size() + 1);
-    k.ring_t.assign(cap, 0.0);
-    k.ring_v.assign(3 * cap, 0.0);
-    std::copy(ring_t.begin(), ring_t.end(), k.ring_t.begin());
-    std::copy(ring_v.begin(), ring_v.end(), k.ring_v.begin());
-    k.count = static_cast<int>(ring_t.size());
-    for (int a = 0; a < 3; ++a) k.delivered[a] = delivered[a];
-    k.noise_std = b["noise_std"].cast<double>();
-    k.noise_tau = b["noise_tau"].cast<double>();
-    k.t_noise = b["t_noise"].cast<double>();
-    auto noise = b["noise"].cast<std::vector<double>>();
-    auto draws = b["draws"].cast<py::array_t<double, py::array::c_style | py::array::forcecast>>();
-    k.draws.assign(draws.data(), draws.data() + draws.size());
-    if (noise.size() != 3 || k.draws.size() % 3 != 0)
-      throw std::invalid_argument("set_book: noise state or draws misshapen");
-    for (int a = 0; a < 3; ++a) k.noise[a] = noise[a];
+    k.mocap.load(b);
     auto slices = b["slices"].cast<std::vector<int>>();
     if (slices.size() != 7) throw std::invalid_argument("set_book: 7 layout entries");
     k.obs_dim = slices[0];
@@ -794,12 +759,15 @@ class FastLoop {
     k.obs_clipped = b["obs_clipped"].cast<py::array_t<long long>>();
     if (k.obs_clipped.size() != static_cast<py::ssize_t>(robots_.size()))
       throw std::invalid_argument("set_book: one clip count per robot");
+    k.angular.load(b, robots_.size());
+    if (k.angular.on != angular_)
+      throw std::invalid_argument("set_book: the angular entries need the loop's angular extension (set_rotation)");
     k.on = true;
     book_ = std::move(k);
   }
 
   // One policy step of the batched env, with the GIL released (BatchStepper.step): the
-  // actions (n_robots, 3) into v_d, the ticks, then the bookkeeping (struct Book) into obs
+  // actions (n_robots, action_width()) into v_d (and omega_d), the ticks, then the bookkeeping (struct Book) into obs
   // (n_robots, obs_dim), reward (n_robots,), parts (3, n_robots: alignment, force,
   // smoothness) and code (0 running, 1 truncated, 2 dropped, 3 diverged). Returns the time.
   // The order is CoCarryEnv.step's: each call below mirrors the cocarry_env.task.rules
@@ -810,9 +778,14 @@ class FastLoop {
     auto& b = book_;
     const int n_rob = n_robots();
     remember_actions();
-    for (int i = 0; i < 3 * n_rob; ++i) v_d_[i] = action[i];  // CoCarryEnv.take_actions
+    const int width = action_width();  // CoCarryEnv.take_actions: [v_d] or [v_d, omega_d]
+    for (int i = 0; i < n_rob; ++i)
+      for (int a = 0; a < 3; ++a) {
+        v_d_[3 * i + a] = action[width * i + a];
+        if (angular_) omega_d_[3 * i + a] = action[width * i + 3 + a];
+      }
     t = run_ticks(n, t, twist_mode, times, vh);
-    mocap_observe_ticks(n, times, vh);
+    b.mocap.observe_ticks(n, times, vh, angular_ ? yaw_out_.data : nullptr);
     const bool is_diverged = diverged();
     bool dropped = false;
     if (!is_diverged) {
@@ -827,6 +800,7 @@ class FastLoop {
           else if (f[a] < -b.saturation[a]) f[a] = -b.saturation[a];
         }
         observation_row(o, f, r.row, r.terms.p.data(), r.terms.twist.data());
+        if (b.angular.on) b.angular.angular_row(o, r.row, b.mocap.delivered[3], r.terms.p.data(), p_h_.data);
       }
       clip_observations(obs);
       double plan[3], plan_v[3];
@@ -848,6 +822,8 @@ class FastLoop {
   }
 
   int n_robots() const { return static_cast<int>(robots_.size()); }
+  // Action entries per robot in book_step: v_d (3), with the angular extension also omega_d (3).
+  int action_width() const { return angular_ ? 6 : 3; }
 
   // The time after the last completed tick of the last run (also when it raised).
   double time_reached() const { return time_reached_; }
@@ -949,90 +925,6 @@ class FastLoop {
   }
 
 
-  // MotionCapture.observe_ticks then observe, for the noise- and fault-free model.
-  void mocap_observe_ticks(int n, const double* times, const double* vh) {
-    auto& b = book_;
-    if (n == 0) return;
-    bool observed_last = false;
-    for (int k = 0; k < n; ++k) {
-      const double t = times[k];
-      const bool sample_due = b.every_tick || t + b.tol >= b.t0 + static_cast<double>(b.k_next) * b.period;
-      const bool delivery_due = b.count && b.ring_t[b.head] <= t + b.tol - b.latency;
-      observed_last = sample_due || delivery_due || t < b.t - b.tol;
-      if (observed_last) mocap_observe(t, &vh[3 * k]);
-    }
-    if (!observed_last) {
-      b.t = times[n - 1];
-      b.sent_now = false;
-    }
-  }
-
-  void mocap_observe(double t, const double* v) {
-    auto& b = book_;
-    if (t < b.t - b.tol) throw cocarry::SimulationFailure("MotionCapture: time went backwards");
-    b.t = t;
-    if (b.every_tick) {
-      mocap_send(t, v);
-    } else if (t + b.tol >= b.t0 + static_cast<double>(b.k_next) * b.period) {
-      b.k_next = static_cast<long long>(std::floor((t + b.tol - b.t0) / b.period)) + 1;
-      mocap_send(t, v);
-    }
-    b.sent_now = false;
-    const double deadline = t + b.tol - b.latency;
-    const int cap = static_cast<int>(b.ring_t.size());
-    while (b.count && b.ring_t[b.head] <= deadline) {
-      for (int a = 0; a < 3; ++a) b.delivered[a] = b.ring_v[3 * b.head + a];
-      b.t_delivered = b.ring_t[b.head];
-      b.head = (b.head + 1) % cap;
-      --b.count;
-    }
-  }
-
-  // MotionCapture._store then _send: the measurement (plus noise) goes out.
-  void mocap_send(double t, const double* v_true) {
-    auto& b = book_;
-    double noisy[3];
-    const double* v = v_true;
-    if (b.noise_std > 0.0) {  // _advance_noise, exactly over the gap since the last sample
-      const double dt = t - b.t_noise;
-      b.t_noise = t;
-      const double a = b.noise_tau == 0.0 ? 0.0 : std::exp(-dt / b.noise_tau);
-      if (b.next_draw + 3 > b.draws.size())
-        throw std::runtime_error("motion capture: the episode's noise draws are used up");
-      const double gain = b.noise_std * std::sqrt(1.0 - a * a);
-      for (int i = 0; i < 3; ++i) {
-        b.noise[i] *= a;
-        b.noise[i] += gain * b.draws[b.next_draw + i];
-        noisy[i] = v_true[i] + b.noise[i];
-      }
-      b.next_draw += 3;
-      v = noisy;
-    }
-    if (b.latency == 0.0) {  // MotionCapture._send's hot path: no ring buffer
-      for (int a = 0; a < 3; ++a) b.delivered[a] = v[a];
-      b.t_delivered = t;
-      b.sent_now = true;
-      return;
-    }
-    int cap = static_cast<int>(b.ring_t.size());
-    if (b.count == cap) {  // grow, oldest first (only with irregular tick times)
-      std::vector<double> rt(2 * cap), rv(6 * cap);
-      for (int j = 0; j < cap; ++j) {
-        const int h = (b.head + j) % cap;
-        rt[j] = b.ring_t[h];
-        for (int a = 0; a < 3; ++a) rv[3 * j + a] = b.ring_v[3 * h + a];
-      }
-      b.ring_t.swap(rt);
-      b.ring_v.swap(rv);
-      b.head = 0;
-      cap *= 2;
-    }
-    const int j = (b.head + b.count) % cap;
-    b.ring_t[j] = t;
-    for (int a = 0; a < 3; ++a) b.ring_v[3 * j + a] = v[a];
-    ++b.count;
-  }
-
   // ---- The task's rules (cocarry_env/task/rules.py, TaskRules), function by function.
 
   // TaskRules.remember_actions: last step's v_d, for the smoothness term.
@@ -1059,12 +951,12 @@ class FastLoop {
     auto& b = book_;
     for (int a = 0; a < 3; ++a) {
       o[b.s_f + a] = f[a];
-      o[b.s_vh + a] = b.delivered[a];
+      o[b.s_vh + a] = b.mocap.delivered[a];
       o[b.s_off + a] = (p_ee[a] - p_h_[a]) - b.offset0[3 * row + a];
       o[b.s_vee + a] = v_ee[a];
       o[b.s_prev + a] = v_d_[3 * row + a];
     }
-    o[b.s_age] = std::min(b.t - b.t_delivered, b.max_age);
+    o[b.s_age] = std::min(b.mocap.age(), b.max_age);
   }
 
   // TaskRules.clip_observations: every row clipped to the bounds; a row counts once if any
@@ -1465,7 +1357,7 @@ class BatchStepper {
   }
 
   // One policy step of every active copy in one dispatch (FastLoop.book_step): actions
-  // (n_copies, n_robots, 3), obs (n_copies, n_robots, obs_dim), rewards (n_copies, n_robots),
+  // (n_copies, n_robots, action_width()), obs (n_copies, n_robots, obs_dim), rewards (n_copies, n_robots),
   // parts (n_copies, 3, n_robots), codes (n_copies,) int32, all C-contiguous. Returns the
   // indices of the copies that failed.
   py::list step(int n, py::array_t<double> t, py::array_t<bool> active, bool twist_mode,
@@ -1475,7 +1367,8 @@ class BatchStepper {
     const auto count = check_masks(t, active);
     if (n < 0 || n > times_[0].size) throw std::invalid_argument("BatchStepper.step: n outside the tick buffers");
     const auto n_rob = static_cast<py::ssize_t>(loops_[0]->n_robots());
-    if (actions.ndim() != 3 || actions.shape(0) != count || actions.shape(1) != n_rob || actions.shape(2) != 3 ||
+    const auto width = static_cast<py::ssize_t>(loops_[0]->action_width());
+    if (actions.ndim() != 3 || actions.shape(0) != count || actions.shape(1) != n_rob || actions.shape(2) != width ||
         obs.ndim() != 3 || obs.shape(0) != count || obs.shape(1) != n_rob || rewards.size() != count * n_rob ||
         parts.size() != 3 * count * n_rob || codes.size() != count)
       throw std::invalid_argument("BatchStepper.step: arrays misshapen");
@@ -1487,7 +1380,7 @@ class BatchStepper {
     double* pt = parts.mutable_data();
     int* cd = codes.mutable_data();
     dispatch(count, active.data(), true, [&](int i) {
-      tp[i] = loops_[i]->book_step(n, tp[i], twist_mode, act + 3 * n_rob * i, times_[i].data, v_h_[i].data,
+      tp[i] = loops_[i]->book_step(n, tp[i], twist_mode, act + width * n_rob * i, times_[i].data, v_h_[i].data,
                                    ob + obs_dim * n_rob * i, rw + n_rob * i, pt + 3 * n_rob * i, cd + i);
     }, tp);
     return failed(count);

@@ -45,6 +45,7 @@ Example::
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -470,18 +471,24 @@ class MotionCapture:
 
     def ring_state(self) -> dict:
         """The sampling and delivery state the batched env's compiled bookkeeping continues
-        from (cocarry_env/envs/batched.py; only for the fault-free model without yaw-rate noise, which is
-        all it runs): the grid, the latency, the samples in flight (oldest first), the delivered one and
-        the velocity noise's state."""
+        from (cocarry_env/envs/batched.py): the grid, the latency, the samples in flight (oldest
+        first: velocity and yaw rate), the delivered one, the last measured one (what a freeze
+        repeats), the true yaw rate, and the velocity and yaw-rate noises' states."""
         cap = self._buf_t.shape[0]
         order = (self._head + np.arange(self._count)) % cap
         return {"every_tick": self._every_tick, "sent_now": self._sent_now, "period": self._period,
                 "latency": self._latency, "tol": self._tol, "t0": self._t0, "t": self._t,
                 "t_delivered": self._t_delivered, "k_next": int(self._k_next), "capacity": int(cap),
                 "ring_t": self._buf_t[order].tolist(), "ring_v": self._buf_x[order, :3].ravel().tolist(),
-                "delivered": self._delivered[:3].tolist(), "noise_std": self._std,
+                "ring_yaw": self._buf_x[order, 6].tolist(), "delivered": self._delivered[:3].tolist(),
+                "delivered_yaw": float(self._delivered[6]), "last": self._last[[0, 1, 2, 6]].tolist(),
+                "yaw_true": self._yaw_true, "noise_std": self._std,
                 "noise_tau": 0.0 if self._tau is None else self._tau, "t_noise": self._t_noise,
-                "noise": self._noise.tolist()}
+                "noise": self._noise.tolist(), "yaw_noise_std": self._yaw_std, "yaw_noise": self._yaw_noise}
+
+    def _draw_rows(self, duration: float) -> int:
+        # At most one sample per tick and per sample period, plus slack.
+        return int(math.ceil(duration / max(self._period, self.physics_dt))) + 16
 
     def noise_draws(self, duration: float) -> np.ndarray:
         """The velocity noise's next standard normal draws, enough for every sample of the next
@@ -490,8 +497,40 @@ class MotionCapture:
         more). Empty without velocity noise."""
         if self._std == 0.0:
             return np.zeros((0, 3))
-        rows = int(math.ceil(duration / max(self._period, self.physics_dt))) + 16
-        return self._noise_rng.standard_normal((rows, 3))
+        return self._noise_rng.standard_normal((self._draw_rows(duration), 3))
+
+    def yaw_noise_draws(self, duration: float) -> np.ndarray:
+        """:meth:`noise_draws` for the yaw-rate noise's stream, (n,); empty without it."""
+        if self._yaw_std == 0.0:
+            return np.zeros(0)
+        return self._yaw_rng.standard_normal(self._draw_rows(duration))
+
+    def fault_windows(self, duration: float) -> dict[str, dict[str, np.ndarray | float]]:
+        """The dropouts and freezes of the next ``duration`` [s] from now, as :meth:`observe`
+        will meet them, for the batched env's compiled bookkeeping: per kind (``"dropouts"``,
+        ``"freezes"``) the random windows ``random`` (m, 2) [s] (start, end; sorted, disjoint),
+        drawn from copies of the kind's stream in the order the lazy draw takes them, until
+        one starts after ``duration``; the time ``horizon`` [s] up to which they are complete
+        (the last one's end; inf without random faults); and the scripted windows ``scripted``
+        (k, 2) [s]. A sample measured at ``t`` meets a fault when ``t + tol`` lies in one of
+        them (half-open, as :class:`_Faults` tests). Takes nothing from the streams: this
+        model, stepped on, draws the same windows."""
+        out = {}
+        for name, f in (("dropouts", self._dropouts), ("freezes", self._freezes)):
+            rows: list[tuple[float, float]] = []
+            horizon = math.inf
+            if f.rate > 0.0:
+                rng, start, end = copy.deepcopy(f.rng), f.start, f.end
+                until = self._t + float(duration)
+                rows.append((start, end))
+                while start <= until:  # _Faults._draw, on a copy of its stream
+                    start = end + rng.exponential(1.0 / f.rate)
+                    end = start + rng.uniform(f.lo, f.hi)
+                    rows.append((start, end))
+                horizon = end
+            out[name] = {"random": np.array(rows, dtype=float).reshape(-1, 2), "horizon": horizon,
+                         "scripted": np.array(f.scripted, dtype=float).reshape(-1, 2)}
+        return out
 
     # --------------------------------------------------------------------------- outputs
     @property

@@ -12,6 +12,7 @@ Python (:class:`TaskRules`)                   C++ (``FastLoop``, the ``Book`` pa
 :meth:`TaskRules.remember_actions`            ``remember_actions``
 :meth:`TaskRules.diverged`                    ``diverged``
 :meth:`TaskRules.observation_row`             ``observation_row``
+:meth:`TaskRules.angular_row`                 ``angular_row`` (``book_mocap.hpp``'s AngularBook)
 :meth:`TaskRules.clip_observations`           ``clip_observations``
 :meth:`TaskRules.object_dropped`              ``object_dropped``
 :meth:`TaskRules.episode_end`                 ``episode_end`` (as a code)
@@ -61,8 +62,10 @@ _F_EE, _V_H, _OFFSET, _V_EE, _PREV_ACTION, _AGE = (
 _TAU_EE, _OMEGA_H, _R_EE_H, _F_TARE = (
     ANGULAR_OBS_SLICES["tau_ee_world"], ANGULAR_OBS_SLICES["omega_h_z"].start,
     ANGULAR_OBS_SLICES["r_ee_human"], ANGULAR_OBS_SLICES["f_tare_world"])
-# The standard layout's size and entry starts, in the compiled Book's order.
-_LAYOUT = (OBS_SIZE, _F_EE.start, _V_H.start, _OFFSET.start, _V_EE.start, _PREV_ACTION.start, _AGE.start)
+# The standard layout's entry starts, in the compiled Book's order (after the row's size).
+_LAYOUT = (_F_EE.start, _V_H.start, _OFFSET.start, _V_EE.start, _PREV_ACTION.start, _AGE.start)
+# The angular extension's entry starts, in AngularBook's order.
+_ANGULAR_LAYOUT = (_TAU_EE.start, _OMEGA_H, _R_EE_H.start, _F_TARE.start)
 
 
 class TaskRules:
@@ -216,12 +219,21 @@ class TaskRules:
 
     # ------------------------------------------------------------------ the compiled mirror
     def compiled_book(self, data: mujoco.MjData, obj_body: int, mocap_state: dict[str, Any],
-                      wrist_saturation: np.ndarray) -> dict[str, Any]:
+                      wrist_saturation: np.ndarray, wrist_torque: list[dict[str, Any]] | None = None
+                      ) -> dict[str, Any]:
         """This episode's constants and state for the compiled bookkeeping
         (``CompiledLoop.set_book``): these rules' values, the object's body, MjData's views
         the rules read, the motion capture's state (``MotionCapture.ring_state`` with its
-        ``draws``) and the wrist sensor's range [N]."""
-        return {**mocap_state, "slices": list(_LAYOUT), "low": self.obs_low.tolist(),
+        ``draws``, ``yaw_draws`` and ``faults``), the wrist sensor's range [N], and with the
+        angular extension each robot's wrist torque constants (``wrist_torque``: its row, the
+        F/T sensor's site and sensordata addresses, the hand's body and grasp site, the hand's
+        weight [N] and the torque and force tares [N m], [N]; ``RobotIO``'s)."""
+        angular: dict[str, Any] = {"angular": self.angular}
+        if self.angular:
+            angular.update(angular_slices=list(_ANGULAR_LAYOUT), wrist_torque=wrist_torque,
+                           site_xpos=data.site_xpos, site_xmat=data.site_xmat, subtree_com=data.subtree_com,
+                           sensordata=data.sensordata)
+        return {**mocap_state, **angular, "slices": [self.obs_size, *_LAYOUT], "low": self.obs_low.tolist(),
                 "high": self.obs_high.tolist(), "offset0": self.offset0.ravel().tolist(),
                 "saturation": list(wrist_saturation), "max_age": MAX_AGE, "obj_z0": self.obj_z0,
                 "drop_height": self.drop_height, "episode_len": self.episode_len,
