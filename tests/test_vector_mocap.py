@@ -11,6 +11,7 @@ from test_vector import COMPILED, _run_against, _stack
 from controllers.observation import ANGULAR_OBS_SLICES, OBS_SLICES
 from cocarry_env.envs.actions import OMEGA_D_LIMIT, BatchedLearnerActions
 from cocarry_env.envs.batched import BatchedCoCarryEnv
+from cocarry_env.envs.batched import _book as batched_book
 from cocarry_env.envs.registry import make
 from cocarry_env.errors import ActionError, ConfigError
 from cocarry_env.loop import compiled as fast_loop
@@ -34,11 +35,11 @@ def _angular_actions(rng, n_envs, n_agents):
     return np.concatenate([v, w], axis=2)
 
 
-def _check_episodes(scenario, team, over, *, actions=None, options=None):
-    """Batch of 2 (compiled bookkeeping) vs single envs: the reset, an episode, the next-step
-    autoreset through it, and a second episode."""
-    batch = BatchedCoCarryEnv(scenario, 2, num_threads=2, team=team, **over)
-    assert (batch.bookkeeping, batch.bookkeeping_reason) == ("compiled", None)
+def _check_episodes(scenario, team, over, *, actions=None, options=None, infos=False):
+    """Batch of 2 (compiled bookkeeping; with ``infos`` the Python one) vs single envs: the
+    reset, an episode, the next-step autoreset through it, and a second episode."""
+    batch = BatchedCoCarryEnv(scenario, 2, num_threads=2, team=team, infos=infos, **over)
+    assert batch.bookkeeping == ("python" if infos else "compiled")
     singles = [make(scenario, team=team, **over) for _ in range(2)]
     obs, _ = batch.reset(seed=[5, 6], options=options)
     for k, env in enumerate(singles):
@@ -80,23 +81,40 @@ def test_a_mocap_reset_option_with_faults_runs_compiled():
     _check_episodes("straps", "moca", COMPILED, options={"mocap": BOTH})
 
 
-@pytest.mark.parametrize(("scenario", "team", "mocap"), [
-    ("closet", "moca,kairos", MocapConfig()),
-    ("closet", "kairos", YAW_NOISE),
+@pytest.mark.parametrize(("scenario", "team", "mocap", "infos"), [
+    ("closet", "moca,kairos", MocapConfig(), False),
+    ("closet", "kairos", YAW_NOISE, False),
+    ("closet", "moca", YAW_NOISE, True),  # the Python bookkeeping takes it too
 ])
-def test_compiled_bookkeeping_runs_the_angular_extension(scenario, team, mocap):
+def test_the_batch_runs_the_angular_extension(scenario, team, mocap, infos):
     """``action_mode="twist_angular"``: actions [v_d, omega_d] clipped and counted, omega_d into
     the ticks, and the angular entries (wrist torque, reported yaw rate with its noise and
     faults, lever, tare) in the rows: CoCarryEnv's episodes at 1e-9 (a non-turning path: the
     torso's yaw joint keeps the bookkeeping in Python)."""
     over = {**COMPILED, "mocap": mocap, "action_mode": "twist_angular"}
-    batch, singles = _check_episodes(scenario, team, over, actions=_angular_actions)
+    batch, singles = _check_episodes(scenario, team, over, actions=_angular_actions, infos=infos)
     assert batch.obs_dim == singles[0].obs_size and batch.single_action_space.shape == (6,)
     batch.reset(seed=5)
     rng = np.random.default_rng(2)
     tau = [batch.step(_angular_actions(rng, 2, batch.n_agents))[0][:, :, ANGULAR_OBS_SLICES["tau_ee_world"]]
            for _ in range(30)]
     assert np.abs(tau).max() > 1e-2  # the entries compared above are live, not zeros [N m]
+
+
+def test_a_dropout_scheduled_before_the_book_is_taken_runs_compiled():
+    """Scripted faults (MotionCapture.schedule_dropout, freeze) in the windows the Book takes:
+    a copy whose book is taken again after scheduling runs the single env's episode."""
+    over = {**COMPILED, "mocap": MocapConfig()}  # no random draws: taking the book again draws nothing
+    batch = BatchedCoCarryEnv("straps", 1, num_threads=1, team="moca", **over)
+    single = make("straps", team="moca", **over)
+    batch.reset(seed=0)
+    single.reset(seed=0)
+    for m in (batch.envs[0].mocap, single.mocap):
+        m.schedule_dropout(0.3, 0.25)
+        m.freeze(0.8, 0.3)
+        m.freeze(0.9, 0.5)  # overlapping scripted windows
+    batch.envs[0].inner_loop.set_book(batched_book(batch.envs[0]))
+    _run_against(batch, [single])
 
 
 def test_the_angular_batch_refuses_translational_actions_and_learners():
@@ -138,3 +156,12 @@ def test_the_fault_windows_are_the_ones_the_model_meets(config):
             m.observe(k * dt, v, yaw_rate=float(v[0]))
         np.testing.assert_array_equal(listed.reported_velocity, plain.reported_velocity)
         assert listed.reported_yaw_rate == plain.reported_yaw_rate and listed.age == plain.age
+
+
+def test_angular_training_goes_to_the_worker_processes():
+    """Shared-mode training batches only twist actions (the learner adapter has no compiled
+    aci_rot): an angular spec is not batchable, so it trains on the worker processes."""
+    from training.env_spec import EnvSpec
+
+    assert EnvSpec(scenario="closet").batchable()
+    assert not EnvSpec(scenario="closet", overrides={"action_mode": "twist_angular"}).batchable()

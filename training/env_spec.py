@@ -58,8 +58,11 @@ class EnvSpec:
         return {**dict(self.overrides), "randomisation": self.randomisation}
 
     def batchable(self) -> bool:
-        """Whether :class:`~cocarry_env.envs.batched.BatchedCoCarryEnv` can run this world: the
-        compiled loop is built (it runs every controller, base obstacle avoidance included)."""
+        """Whether :class:`~cocarry_env.envs.batched.BatchedCoCarryEnv` can run this world for the
+        learners: the compiled loop is built (it runs every controller, base obstacle avoidance
+        included) and the actions are twists (its learner adapter,
+        :class:`~cocarry_env.envs.actions.BatchedLearnerActions`, has no compiled ``aci_rot``
+        yet: ``twist_angular`` trains on the worker processes)."""
         from cocarry_env.loop import compiled as fast_loop
 
-        return fast_loop.available()
+        return fast_loop.available() and dict(self.overrides).get("action_mode", "twist") == "twist"

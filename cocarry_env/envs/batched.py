@@ -116,10 +116,8 @@ def _book(env: CoCarryEnv) -> dict[str, Any]:
     m, duration = env.mocap, env.task.episode_len
     mocap = {**m.ring_state(), "draws": m.noise_draws(duration), "yaw_draws": m.yaw_noise_draws(duration),
              "faults": m.fault_windows(duration)}
-    torque = [{"row": i, "ft_site": io.ft_site_id, "force_adr": io.ft_adr.start, "torque_adr": io.ft_torque_adr.start,
-               "hand_body": io.hand_body_id, "grasp_site": io.grasp_site_id,
-               "hand_weight": io.hand_weight_world.tolist(), "tau_tare": io.tau_tare_world.tolist(),
-               "f_tare": io.f_tare_world.tolist()} for i, io in enumerate(env.robots)] if env.angular else None
+    torque = ([{"row": i, **io.wrist_torque_constants()} for i, io in enumerate(env.robots)]
+              if env.angular else None)
     return env.task.compiled_book(env.data, env.object_body, mocap, env.wrist_faults.saturation, torque)
 
 

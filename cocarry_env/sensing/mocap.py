@@ -34,6 +34,11 @@ Randomness comes only from the generator passed to :meth:`MotionCapture.reset`, 
 independent streams for noise, dropouts and freezes, so enabling one does not change the
 others.
 
+The batched env's compiled bookkeeping runs this model in C++ (``cocarry_env/loop/book_mocap.hpp``,
+function by function), continuing from :meth:`MotionCapture.ring_state` with the episode's
+randomness taken here at each reset: :meth:`MotionCapture.noise_draws`,
+:meth:`MotionCapture.yaw_noise_draws` and :meth:`MotionCapture.fault_windows`.
+
 Example::
 
     mocap = MotionCapture(MocapConfig(latency=0.02, noise_std=0.01), physics_dt=1e-3)

@@ -293,6 +293,16 @@ class RobotIO:
         np.subtract(self.raw_wrist_torque(data), self.tau_tare_world, out=out)
         return out
 
+    def wrist_torque_constants(self) -> dict:
+        """What :meth:`wrist_torque` reads besides MjData, for its compiled mirror (the batched
+        env's bookkeeping, ``book_mocap.hpp``'s AngularBook): the F/T site and its force and
+        torque sensordata addresses, the hand's body and grasp site, the hand's weight [N] and
+        the tares [N], [N m] (values: taken again at every reset)."""
+        return {"ft_site": self.ft_site_id, "force_adr": self.ft_adr.start, "torque_adr": self.ft_torque_adr.start,
+                "hand_body": self.hand_body_id, "grasp_site": self.grasp_site_id,
+                "hand_weight": self.hand_weight_world.tolist(), "tau_tare": self.tau_tare_world.tolist(),
+                "f_tare": self.f_tare_world.tolist()}
+
     def tare(self, data: mujoco.MjData) -> None:
         """Zero the wrist sensor (force and torque) on the current (static) load, as done at
         grasp time: the object's weight through the grasp's lever would otherwise read as a
