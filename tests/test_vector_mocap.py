@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from test_vector import COMPILED, _run_against, _stack
 
-from controllers.observation import ANGULAR_OBS_SLICES, OBS_SLICES
 from cocarry_env.envs.actions import OMEGA_D_LIMIT, BatchedLearnerActions
 from cocarry_env.envs.batched import BatchedCoCarryEnv
 from cocarry_env.envs.batched import _book as batched_book
@@ -16,6 +15,7 @@ from cocarry_env.envs.registry import make
 from cocarry_env.errors import ActionError, ConfigError
 from cocarry_env.loop import compiled as fast_loop
 from cocarry_env.sensing.mocap import MocapConfig, MotionCapture
+from controllers.observation import ANGULAR_OBS_SLICES, OBS_SLICES
 
 pytestmark = pytest.mark.skipif(not fast_loop.available(),
                                 reason=f"compiled loop not built: {fast_loop.IMPORT_ERROR}")

@@ -13,9 +13,9 @@ runs in C++ with the GIL released, over ``num_threads`` worker threads
   capture: sampling, velocity and yaw-rate noise, dropouts and freezes, latency; the wrist
   sensor's range, the observation rows with the angular extension's entries, the divergence
   check, the drop test, the truncation, the reward and its parts) in one dispatch,
-  ``_fast_loop.cpp``'s Book (``book_mocap.hpp``), checked against the Python code it mirrors. The copies' Python sensor models, ``safety`` monitors, limit and
-  contact counters, ``observation_rows`` and ``robots[i].state`` are then not kept between
-  resets.
+  ``_fast_loop.cpp``'s Book (``book_mocap.hpp``), checked against the Python code it mirrors.
+  The copies' Python sensor models, ``safety`` monitors, limit and contact counters,
+  ``observation_rows`` and ``robots[i].state`` are then not kept between resets.
 - ``"python"``: the ticks, then the loop's sensing, in C++; then in Python, per copy, the
   bookkeeping :meth:`CoCarryEnv.step` runs (the same code, through the env's public step
   parts: ``take_actions``, ``finish_ticks``, ``judge_step``, ``reward_parts``, ``step_infos``).
@@ -23,14 +23,14 @@ runs in C++ with the GIL released, over ``num_threads`` worker threads
 Both run the task's rules of :class:`cocarry_env.task.rules.TaskRules` (the compiled one its
 C++ mirror). :meth:`BatchedCoCarryEnv.step` before the first :meth:`BatchedCoCarryEnv.reset`
 raises ActionError.
-Arrays: actions ``(n_envs, n_agents, 3)`` (the twist ``v_d`` [m/s], clipped to ``V_D_LIMIT``
-and counted as the env counts clips; with ``action_mode="twist_angular"`` ``(n_envs, n_agents,
-6)``: ``[v_d, omega_d]``, ``omega_d`` [rad/s] clipped to ``OMEGA_D_LIMIT``), observations ``(n_envs, n_agents, obs_dim)`` float64,
-rewards ``(n_envs, n_agents)``, terminations and truncations ``(n_envs,)`` (a copy's agents
-end together). Infos only when asked for (``infos=True``): one list per copy of the env's
-per-agent info dicts. Without them the copies skip what only the infos report (contact and
-limit counts, and the safety monitor unless ``protective_stop`` is on): the copies'
-``safety`` monitors and counters are then not kept.
+Arrays: actions ``(n_envs, n_agents, 3)`` (the twist ``v_d`` [m/s], clipped to ``V_D_LIMIT`` and
+counted as the env counts clips; with ``action_mode="twist_angular"`` ``(n_envs, n_agents, 6)``:
+``[v_d, omega_d]``, ``omega_d`` [rad/s] clipped to ``OMEGA_D_LIMIT``), observations ``(n_envs,
+n_agents, obs_dim)`` float64, rewards ``(n_envs, n_agents)``, terminations and truncations
+``(n_envs,)`` (a copy's agents end together). Infos only when asked for (``infos=True``): one
+list per copy of the env's per-agent info dicts. Without them the copies skip what only the
+infos report (contact and limit counts, and the safety monitor unless ``protective_stop`` is
+on): the copies' ``safety`` monitors and counters are then not kept.
 
 Autoreset (Gymnasium 1.x's modes, :class:`gymnasium.vector.AutoresetMode`):
 

@@ -348,11 +348,12 @@ class BatchRunner:
     def step(self, n: int, times: np.ndarray, active: np.ndarray, actions: np.ndarray, obs: np.ndarray,
              rewards: np.ndarray, parts: np.ndarray, codes: np.ndarray) -> dict[int, BaseException]:
         """One policy step of every active copy in one C++ dispatch, ticks and bookkeeping
-        (:meth:`CompiledLoop.set_book` first, at every reset): the twist actions (n_copies,
-        n_robots, 3), or (n_copies, n_robots, 6) ``[v_d, omega_d]`` with the angular extension, in; observations (n_copies, n_robots, obs_dim), rewards (n_copies,
-        n_robots), reward parts (n_copies, 3, n_robots: alignment, force, smoothness) and codes
-        (n_copies,) int32 (0 running, 1 truncated, 2 object dropped, 3 physics diverged) out,
-        in place. Returns the copies that raised, with their errors."""
+        (:meth:`CompiledLoop.set_book` first, at every reset): the twist actions (n_copies, n_robots,
+        3), or (n_copies, n_robots, 6) ``[v_d, omega_d]`` with the angular extension, in; observations
+        (n_copies, n_robots, obs_dim), rewards (n_copies, n_robots), reward parts (n_copies, 3,
+        n_robots: alignment, force, smoothness) and codes (n_copies,) int32 (0 running, 1 truncated, 2
+        object dropped, 3 physics diverged) out, in place. Returns the copies that raised, with their
+        errors."""
         return self._errors(self._stepper.step(n, times, active, True, actions, obs, rewards, parts, codes))
 
     def _errors(self, failed: list[int]) -> dict[int, BaseException]:

@@ -298,8 +298,9 @@ class RobotIO:
         env's bookkeeping, ``book_mocap.hpp``'s AngularBook): the F/T site and its force and
         torque sensordata addresses, the hand's body and grasp site, the hand's weight [N] and
         the tares [N], [N m] (values: taken again at every reset)."""
-        return {"ft_site": self.ft_site_id, "force_adr": self.ft_adr.start, "torque_adr": self.ft_torque_adr.start,
-                "hand_body": self.hand_body_id, "grasp_site": self.grasp_site_id,
+        return {"ft_site": self.ft_site_id, "force_adr": self.ft_adr.start,
+                "torque_adr": self.ft_torque_adr.start, "hand_body": self.hand_body_id,
+                "grasp_site": self.grasp_site_id,
                 "hand_weight": self.hand_weight_world.tolist(), "tau_tare": self.tau_tare_world.tolist(),
                 "f_tare": self.f_tare_world.tolist()}
 
