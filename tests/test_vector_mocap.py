@@ -165,3 +165,21 @@ def test_angular_training_goes_to_the_worker_processes():
 
     assert EnvSpec(scenario="closet").batchable()
     assert not EnvSpec(scenario="closet", overrides={"action_mode": "twist_angular"}).batchable()
+
+
+def test_a_book_whose_fault_windows_run_out_raises_instead_of_running_on():
+    """The compiled model never guesses windows it was not given: a book drawn for less than
+    the episode raises (a bug, not the physics: the batch needs reset()), naming the cause."""
+    batch = BatchedCoCarryEnv("straps", 1, num_threads=1, team="moca",
+                              **{**COMPILED, "mocap": MocapConfig(dropout_rate=1.0)})
+    batch.reset(seed=0)
+    env = batch.envs[0]
+    book = batched_book(env)
+    book["faults"]["dropouts"]["horizon"] = 0.05  # [s] as if drawn for the first 50 ms only
+    env.inner_loop.set_book(book)
+    batch.step(np.zeros((1, 1, 3)))  # 0.01 s
+    with pytest.raises(RuntimeError, match="the episode's fault windows are used up"):
+        for _ in range(10):
+            batch.step(np.zeros((1, 1, 3)))
+    with pytest.raises(ActionError, match="call reset"):
+        batch.step(np.zeros((1, 1, 3)))
