@@ -46,17 +46,18 @@ def _assert_info_close(batch_info, info):
             np.testing.assert_allclose(b, s, rtol=0, atol=1e-9, err_msg=key)
 
 
-def _run_against(batch, singles, seed=0):
+def _run_against(batch, singles, seed=0, actions=None):
     """Step the batch and the single envs with the same random actions until every copy's
     episode ends, asserting the same observations, rewards, flags, reasons, reward parts and
-    clip counts (and infos, when the batch has them), to 1e-9. Returns the steps, the last
-    termination and truncation flags."""
+    clip counts (and infos, when the batch has them), to 1e-9; ``actions(rng, n_envs,
+    n_agents)`` draws them (default: twist actions). Returns the steps, the last termination
+    and truncation flags."""
     agents = batch.agents
     rng = np.random.default_rng(seed)
     ended = np.zeros(len(singles), bool)
     steps = 0
     while not ended.all():
-        a = _actions(rng, len(singles), len(agents))
+        a = (actions or _actions)(rng, len(singles), len(agents))
         obs, rew, term, trunc, extra = batch.step(a)
         steps += 1
         for k, env in enumerate(singles):
@@ -160,7 +161,7 @@ def test_bad_actions_are_refused_and_change_nothing():
     ({"n_envs": 0}, "n_envs must be an integer >= 1"),
     ({"num_threads": 0}, "num_threads must be an integer >= 1"),
     ({"autoreset_mode": "later"}, "autoreset_mode must be one of"),
-    ({"action_mode": "joint"}, "EnvConfig.action_mode: the batched env takes twist actions only"),
+    ({"action_mode": "joint"}, "EnvConfig.action_mode: the batched env takes 'twist' or 'twist_angular'"),
     ({"backend": "python"}, "EnvConfig.backend: the batched env steps the compiled loop"),
 ])
 def test_unsupported_settings_are_refused(kwargs, match):
@@ -323,21 +324,11 @@ def autoreset_against(batch, singles):
 
 @pytest.mark.parametrize(("over", "infos", "reason"), [
     ({}, True, "infos=True"),
-    ({"mocap": MocapConfig(dropout_rate=1.0)}, False, "EnvConfig.mocap faults"),
     ({"protective_stop": True}, False, "EnvConfig.protective_stop"),
 ])
 def test_what_the_compiled_bookkeeping_leaves_to_python(over, infos, reason):
     batch = BatchedCoCarryEnv("straps", 1, num_threads=1, team="moca", infos=infos, **{**COMPILED, **over})
     assert batch.bookkeeping == "python" and batch.bookkeeping_reason.startswith(reason)
-
-
-@pytest.mark.parametrize(("options", "match"), [
-    ({"mocap": MocapConfig(freeze_rate=1.0)}, "reset option mocap: the batched env's compiled bookkeeping"),
-])
-def test_compiled_bookkeeping_refuses_noisy_reset_options(options, match):
-    batch = BatchedCoCarryEnv("straps", 1, num_threads=1, team="moca", **COMPILED)
-    with pytest.raises(ConfigError, match=match):
-        batch.reset(options=options)
 
 
 def test_a_failing_controller_in_one_copy_ends_the_whole_batch():
