@@ -320,17 +320,21 @@ def test_a_controller_failure_mid_step_reports_how_far_the_loop_got():
     # Every tick binds, and ProxQP is called through Python, where this test makes it fail.
     ctrl = _slow_kairos(env.robots[0], v_max=1e-3, qp_solver="proxqp")
     calls = []
+    solve = ctrl.solve_problem_in_buffers
 
     def failing_solver(damping, manipulability):
-        calls.append(1)
-        if len(calls) == 3:
-            raise RuntimeError("solver failed (test)")
-        return np.zeros(ctrl.model.nv)
+        if armed:
+            calls.append(1)
+            if len(calls) == 3:
+                raise RuntimeError("solver failed (test)")
+        return solve(damping, manipulability)
 
+    armed = False  # not in the reset's settle (another solver setting: settled afresh)
     ctrl.solve_problem_in_buffers = failing_solver
     env.controllers = (ctrl,)
-    env.reset(seed=0)  # rebuilds the loop over the new controller (the settled state is cached)
+    env.reset(seed=0)  # rebuilds the loop over the new controller
     assert env.backend == "compiled" and not calls
+    armed = True
     with pytest.raises(RuntimeError, match="solver failed"):
         env.step({a: np.full(3, 0.3) for a in env.agents})  # moving: the bounds bind at once
     assert env.agents == []

@@ -153,11 +153,16 @@ class _StackedEnvs:
 
 
 @pytest.mark.skipif(not fast_loop.available(), reason="the compiled loop is not built")
-def test_the_batched_adapter_runs_compiled_aci_rot_in_the_angular_mode():
+@pytest.mark.parametrize("real_batch", [False, True])
+def test_the_batched_adapter_runs_compiled_aci_rot_in_the_angular_mode(real_batch):
     """With twist_angular the batched adapter's other robots and residuals are compiled
-    aci_rot slots, its actions 6 wide: the one-env adapter's (Python aci_rot), to 1e-12."""
+    aci_rot slots, its actions 6 wide: the one-env adapter's (Python aci_rot), to 1e-12, over
+    single envs stacked and over the batched env (its compiled bookkeeping)."""
+    from cocarry_env.envs.batched import BatchedCoCarryEnv
+
     over = {"action_mode": "twist_angular", "max_cycles": 8}
-    batch = _StackedEnvs([make("closet", **over) for _ in range(2)])
+    batch = (BatchedCoCarryEnv("closet", 2, num_threads=1, **over) if real_batch
+             else _StackedEnvs([make("closet", **over) for _ in range(2)]))
     batched = BatchedLearnerActions(batch, "moca_0", residual=True)
     assert batched.action_space.shape == (6,) and batched._aci.names == ("aci_rot",) * 4
     singles = [LearnerActions(make("closet", **over), "moca_0", residual=True) for _ in range(2)]

@@ -209,10 +209,13 @@ def test_adapter_randomises_every_episode_as_the_bench():
     stepper.close()
 
 
-def test_batched_adapter_gives_the_process_adapters_episodes_and_trains():
+@pytest.mark.parametrize("action_mode", ["twist", "twist_angular"])
+def test_batched_adapter_gives_the_process_adapters_episodes_and_trains(action_mode):
     """Two copies, randomised: the batched VecEnv's slots are the worker processes' slots
-    (same seeds, same actions), through an episode end; SB3's PPO trains on it."""
-    spec = EnvSpec(scenario="straps", overrides=tiny_overrides())
+    (same seeds, same actions), through an episode end; SB3's PPO trains on it. With the
+    angular extension too (6-wide actions, the ACIs' aci_rot compiled)."""
+    spec = EnvSpec(scenario="straps", overrides={**tiny_overrides(), "action_mode": action_mode})
+    width = 6 if action_mode == "twist_angular" else 3
     fns = [functools.partial(TeamStepper, spec, True)] * 2
     venvs = [SharedPolicyVecEnv(fns, use_subprocesses=False),
              BatchedSharedPolicyVecEnv(spec, 2, residual=True)]
@@ -222,7 +225,7 @@ def test_batched_adapter_gives_the_process_adapters_episodes_and_trains():
         venv.reset()
     ends = 0
     for _ in range(112):  # past the tiny episode's end (108 steps)
-        a = rng.uniform(-1, 1, (4, 3)).astype(np.float32)
+        a = rng.uniform(-1, 1, (4, width)).astype(np.float32)
         (o0, r0, d0, i0), (o1, r1, d1, i1) = (venv.step(a) for venv in venvs)
         np.testing.assert_allclose(o1, o0, rtol=0, atol=1e-6)
         np.testing.assert_allclose(r1, r0, rtol=0, atol=1e-5)

@@ -342,12 +342,18 @@ def test_a_failing_controller_in_one_copy_ends_the_whole_batch():
     # Every tick calls its ProxQP, through Python, where this test makes it fail.
     ctrl = _slow_kairos(batch.envs[1].robots[0], v_max=1e-3, qp_solver="proxqp")
 
-    def broken(*_):
-        raise RuntimeError("boom in copy 1")
+    solve = ctrl.solve_problem_in_buffers
 
+    def broken(*args):
+        if armed:
+            raise RuntimeError("boom in copy 1")
+        return solve(*args)
+
+    armed = False  # not in the reset's settle (another solver setting: settled afresh)
     ctrl.solve_problem_in_buffers = broken
     batch.envs[1].controllers = (ctrl,)
     batch.reset(seed=[5, 6, 7])
+    armed = True
     with pytest.raises(RuntimeError, match="boom in copy 1"):
         batch.step(np.full((3, 1, 3), 0.1))
     with pytest.raises(ActionError, match="copy 1 raised RuntimeError .* call reset"):

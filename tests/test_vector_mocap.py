@@ -12,7 +12,7 @@ from cocarry_env.envs.actions import OMEGA_D_LIMIT, BatchedLearnerActions
 from cocarry_env.envs.batched import BatchedCoCarryEnv
 from cocarry_env.envs.batched import _book as batched_book
 from cocarry_env.envs.registry import make
-from cocarry_env.errors import ActionError, ConfigError
+from cocarry_env.errors import ActionError
 from cocarry_env.loop import compiled as fast_loop
 from cocarry_env.sensing.mocap import MocapConfig, MotionCapture
 from controllers.observation import ANGULAR_OBS_SLICES, OBS_SLICES
@@ -123,8 +123,8 @@ def test_the_angular_batch_refuses_translational_actions_and_learners():
     batch.reset(seed=0)
     with pytest.raises(ActionError, match=r"expected \(1, 1, 6\) \(n_envs, n_agents, 6: v_d, omega_d\)"):
         batch.step(np.zeros((1, 1, 3)))
-    with pytest.raises(ConfigError, match="BatchedLearnerActions: EnvConfig.action_mode must be 'twist'"):
-        BatchedLearnerActions(batch)
+    learners = BatchedLearnerActions(batch)  # the others' and the residuals' ACIs: compiled aci_rot
+    assert learners.action_space.shape == (6,)
 
 
 @pytest.mark.parametrize("config", [BOTH, YAW_NOISE])
@@ -158,13 +158,14 @@ def test_the_fault_windows_are_the_ones_the_model_meets(config):
         assert listed.reported_yaw_rate == plain.reported_yaw_rate and listed.age == plain.age
 
 
-def test_angular_training_goes_to_the_worker_processes():
-    """Shared-mode training batches only twist actions (the learner adapter has no compiled
-    aci_rot): an angular spec is not batchable, so it trains on the worker processes."""
+def test_angular_training_is_batched_too():
+    """Shared-mode training batches both twist modes (the learner adapter runs compiled aci_rot);
+    joint actuator commands are not batchable."""
     from training.env_spec import EnvSpec
 
     assert EnvSpec(scenario="closet").batchable()
-    assert not EnvSpec(scenario="closet", overrides={"action_mode": "twist_angular"}).batchable()
+    assert EnvSpec(scenario="closet", overrides={"action_mode": "twist_angular"}).batchable()
+    assert not EnvSpec(scenario="closet", overrides={"action_mode": "joint"}).batchable()
 
 
 def test_a_book_whose_fault_windows_run_out_raises_instead_of_running_on():

@@ -60,9 +60,10 @@ class EnvSpec:
     def batchable(self) -> bool:
         """Whether :class:`~cocarry_env.envs.batched.BatchedCoCarryEnv` can run this world for the
         learners: the compiled loop is built (it runs every controller, base obstacle avoidance
-        included) and the actions are twists (its learner adapter,
-        :class:`~cocarry_env.envs.actions.BatchedLearnerActions`, has no compiled ``aci_rot``
-        yet: ``twist_angular`` trains on the worker processes)."""
+        included) and the actions are twists, with or without the angular extension (its
+        learner adapter, :class:`~cocarry_env.envs.actions.BatchedLearnerActions`, runs the
+        other robots' ``aci`` or ``aci_rot`` compiled)."""
         from cocarry_env.loop import compiled as fast_loop
 
-        return fast_loop.available() and dict(self.overrides).get("action_mode", "twist") == "twist"
+        mode = dict(self.overrides).get("action_mode", "twist")
+        return fast_loop.available() and mode in ("twist", "twist_angular")

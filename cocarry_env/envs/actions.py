@@ -206,16 +206,12 @@ class BatchedLearnerActions:
         residual: add each learner's scaled action to its own ACI's.
 
     Raises:
-        ConfigError: the compiled policies are not built (when some robot runs ACI), or the
-            batch's actions are not ``"twist"``.
+        ConfigError: the compiled policies are not built (when some robot runs ACI).
         UnknownNameError: a learner not in the team.
     """
 
     def __init__(self, batch: Any, learners: Sequence[str] | str | None = None, *,
                  residual: bool = False) -> None:
-        if batch.config.action_mode != "twist":
-            raise ConfigError("BatchedLearnerActions: EnvConfig.action_mode must be 'twist' (the compiled "
-                              f"ACIs give v_d only), got {batch.config.action_mode!r}")
         self.batch = batch
         self.learners = _learner_names(batch.agents, learners)
         self.residual = bool(residual)
