@@ -426,6 +426,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                              "(a fifth of it at 1 kHz)")
     parser.add_argument("--ppo-timesteps", type=int, default=8192,
                         help="timed PPO robot steps on each shared VecEnv (after a warm-up rollout)")
+    parser.add_argument("--ppo-copies", type=int, default=2,
+                        help="env copies (of 2 robots each) in the PPO runs (default: %(default)s)")
     parser.add_argument("--scenario-seconds", type=float, default=2.0,
                         help="simulated seconds per copy in the every-scenario table (batched and "
                              "single env, with and without the sensing faults; 0 skips it)")
@@ -452,7 +454,8 @@ def run_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
         speed_scenarios.print_report(result["every_scenario"])
     else:
         batched = None if args.batched_envs < 1 else {
-            "seconds": args.batched_seconds, "n_envs": args.batched_envs, "ppo_timesteps": args.ppo_timesteps}
+            "seconds": args.batched_seconds, "n_envs": args.batched_envs, "ppo_timesteps": args.ppo_timesteps,
+            "ppo_copies": args.ppo_copies}
         result = measure(args.repeats, args.seconds, args.worker_seconds, batched)
         if every:
             result["every_scenario"] = speed_scenarios.measure(

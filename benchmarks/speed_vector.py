@@ -185,7 +185,8 @@ def memory_per_copy(scenario: str, n_envs: int = 8) -> float:
     return result
 
 
-def measure(repeats: int = 3, seconds: float = 5.0, n_envs: int = 4, ppo_timesteps: int = 8192) -> dict:
+def measure(repeats: int = 3, seconds: float = 5.0, n_envs: int = 4, ppo_timesteps: int = 8192,
+            ppo_copies: int = 2) -> dict:
     """Every figure, ``repeats`` times interleaved (median, min, max); ratios within a repeat."""
     runs: dict[str, list[dict]] = {}
     for _ in range(repeats):
@@ -212,8 +213,9 @@ def measure(repeats: int = 3, seconds: float = 5.0, n_envs: int = 4, ppo_timeste
     if importlib.util.find_spec("stable_baselines3") is not None:  # the rl extra
         for _ in range(max(1, repeats // 2)):
             for kind in ppo:
-                ppo[kind].append(ppo_rate(kind, 2, 2, ppo_timesteps))
+                ppo[kind].append(ppo_rate(kind, ppo_copies, 2, ppo_timesteps))
         out["ppo_robot_steps_per_s"] = {k: _stats(v) for k, v in ppo.items()}
+        out["ppo_copies"] = ppo_copies
     else:  # said, not a NaN that reads like a failed measurement
         out["ppo_robot_steps_per_s"] = None
     out["memory_per_copy_mb"] = memory_per_copy("straps")
@@ -261,7 +263,8 @@ def print_report(out: dict) -> None:
         print(f"PPO, shared residual          {PPO_NOT_MEASURED}")
     else:
         for kind, r in out["ppo_robot_steps_per_s"].items():
-            print(f"PPO, shared residual, {kind:9s} {r['median']:7.0f} robot steps/s")
+            print(f"PPO, shared residual, {kind:9s} {r['median']:7.0f} robot steps/s "
+                  f"({out['ppo_copies']} copies of 2 robots)")
     print(f"memory per copy               {out['memory_per_copy_mb']:.1f} MB")
     print("targets:")
     for k, v in out["targets"].items():
