@@ -294,7 +294,7 @@ def collision_costs(n: int = 4000, repeats: int = 3) -> dict[str, float]:
         t0 = time.perf_counter()
         for _ in range(200):
             for sc in scanners:
-                sc.scan(plain.model, plain.data, None)
+                sc.scan(plain.model, plain.data)
         runs["scan_both_robots_us"].append((time.perf_counter() - t0) / 200 * 1e6)
     out = {k: statistics.median(v) for k, v in runs.items()}
     out["scan_share_of_tick_us_at_40hz"] = out["scan_both_robots_us"] * cfg.rate / 1000.0

@@ -60,7 +60,7 @@ def test_scanner_sees_a_known_pillar_at_its_range():
     base = m.body(io.prefix + "base_link").id
     cfg = LaserConfig(n_beams=360, noise_std=0.0)
     scanner = LaserScanner(m, base, int(io.qpos_idx[2]), cfg)
-    ranges = scanner.scan(m, d, None)
+    ranges = scanner.scan(m, d)
     # The beam towards the pillar's axis, from the scanner's origin, hits its surface.
     origin = d.xpos[base, :2]
     to_pillar = np.array([0.0, -3.0]) - origin
@@ -96,7 +96,7 @@ def test_scanner_keeps_its_rate_when_it_does_not_divide_the_policy_rate():
     sc = LaserScanner(env.model, env.model.body("moca_0/base_link").id, int(env.robots[0].qpos_idx[2]),
                       LaserConfig(rate=40.0))
     for k in range(100):  # one second of 10 ms steps
-        scans.append(sc.update(env.model, env.data, k * 0.01, None))
+        scans.append(sc.update(env.model, env.data, k * 0.01))
     assert sum(scans) == 40
     assert max(len(gap) for gap in "".join("x" if s else "." for s in scans).split("x")) <= 2
 

@@ -8,14 +8,16 @@ runs in C++ with the GIL released, over ``num_threads`` worker threads
 (:class:`cocarry_env.loop.compiled.BatchRunner`), in one of two ways (:attr:`BatchedCoCarryEnv.bookkeeping`):
 
 - ``"compiled"`` (wherever :func:`python_bookkeeping_reason` finds nothing against it: no infos,
-  a fault-free motion capture without yaw-rate noise, the noise-free wrist sensor, no scanner,
-  no protective stop, no torso yaw joint): each copy's ticks, a kinematics-only sensing pass and
+  a fault-free motion capture without yaw-rate noise, the noise-free wrist sensor, no
+  protective stop, no torso yaw joint): each copy's ticks, a kinematics-only sensing pass and
   the env's per-step bookkeeping (the motion capture with its velocity noise, the wrist
-  sensor's range, the observation rows, the divergence check, the drop test, the truncation,
-  the reward and its parts) in one dispatch, ``_fast_loop.cpp``'s Book, checked against the
-  Python code it mirrors. The copies' Python sensor models, ``safety`` monitors, limit and
-  contact counters, ``observation_rows`` and ``robots[i].state`` are then not kept between
-  resets.
+  sensor's range, each robot's laser scan with its noise and its points for the base
+  avoidance (``book_lidar.hpp``), the observation rows, the divergence check, the drop test,
+  the truncation, the reward and its parts) in one dispatch, ``_fast_loop.cpp``'s Book,
+  checked against the Python code it mirrors. The copies' Python sensor models, ``safety``
+  monitors, limit and contact counters, ``observation_rows`` and ``robots[i].state`` are then
+  not kept between resets (the scanners' ranges, origin, beams and schedule are: the C++ scan
+  writes them in place).
 - ``"python"``: the ticks, then the loop's sensing, in C++; then in Python, per copy, the
   bookkeeping :meth:`CoCarryEnv.step` runs (the same code, through the env's public step
   parts: ``take_actions``, ``finish_ticks``, ``judge_step``, ``reward_parts``, ``step_infos``).
@@ -54,8 +56,8 @@ is raised.
 
 Not supported (refused at construction with a ConfigError naming the field): ``action_mode
 = "joint"`` (actions differ in size per robot), ``backend = "python"`` (the batch steps the
-compiled loop), and rendering. Base obstacle avoidance runs in the compiled loop; its scanner
-(``EnvConfig.lidar``) keeps the bookkeeping in Python (:func:`python_bookkeeping_reason`). A
+compiled loop), and rendering. Base obstacle avoidance runs in the compiled loop, its scanner
+(``EnvConfig.lidar``) in the compiled bookkeeping. A
 batch with the compiled bookkeeping refuses (ConfigError at the reset) reset options that bring
 what it does not model: ``mocap`` with faults or yaw-rate noise, ``wrist_noise_std`` > 0.
 """
@@ -94,14 +96,14 @@ def python_bookkeeping_reason(config: EnvConfig, infos: bool) -> str | None:
     """Why a batch of ``config`` keeps the per-step bookkeeping in Python (each copy's
     CoCarryEnv code, under the GIL), or None where the compiled one runs it (``_fast_loop.cpp``'s
     Book: fault-free motion capture (velocity noise included, its draws taken at each reset),
-    the noise-free wrist sensor, no scanner, no protective stop, no torso yaw joint, no infos)."""
+    the noise-free wrist sensor, the laser scanners (their noise drawn at each reset too), no
+    protective stop, no torso yaw joint, no infos)."""
     mocap, faults = config.mocap, WristFaults.resolve(config.wrist_faults, config.wrist_sensor)
     reasons = [
         (infos, "infos=True"),
         (mocap.yaw_rate_noise_std > 0, "EnvConfig.mocap.yaw_rate_noise_std"),
         (mocap.dropout_rate > 0 or mocap.freeze_rate > 0, "EnvConfig.mocap faults"),
         (not faults.is_ideal, "EnvConfig.wrist_faults (or wrist_sensor.noise_std)"),
-        (config.lidar is not None, "EnvConfig.lidar"),
         (config.protective_stop, "EnvConfig.protective_stop"),
         (config.scene.human.has_yaw_joint, "HumanConfig.has_yaw_joint (turning paths)"),
     ]
@@ -111,7 +113,11 @@ def python_bookkeeping_reason(config: EnvConfig, infos: bool) -> str | None:
 def _book(env: CoCarryEnv) -> dict[str, Any]:
     """A copy's constants and episode state for the compiled bookkeeping (after its reset)."""
     mocap = {**env.mocap.ring_state(), "draws": env.mocap.noise_draws(env.task.episode_len)}
-    return env.task.compiled_book(env.data, env.object_body, mocap, env.wrist_faults.saturation)
+    book = env.task.compiled_book(env.data, env.object_body, mocap, env.wrist_faults.saturation)
+    lidar = env.sensing.compiled_lidar(env.controllers, env.task.episode_len - env.time)
+    if lidar is not None:  # the scanners (book_lidar.hpp), on their own buffers and noise draws
+        book["lidar"] = lidar
+    return book
 
 
 def _default_threads(n_envs: int) -> int:

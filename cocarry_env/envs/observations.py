@@ -15,7 +15,17 @@ from cocarry_env.world.frames import rotate_z
 from cocarry_env.world.human import Human
 from cocarry_env.world.robot import RobotIO
 
-__all__ = ["ObservationWriter"]
+__all__ = ["ObservationWriter", "obstacle_reach"]
+
+# How far beyond the dampers' influence distance a scan's returns still go to the controller [m].
+_REACH_MARGIN = 0.5
+
+
+def obstacle_reach(controller) -> float | None:
+    """The range [m] within which a robot's scan returns become its controller's obstacle
+    points (its dampers' influence distance plus a margin), or None if it does not avoid."""
+    avoidance = controller.avoidance
+    return None if avoidance is None else avoidance.influence_distance + _REACH_MARGIN
 
 
 class ObservationWriter:
@@ -49,17 +59,20 @@ class ObservationWriter:
         self._tau_ee = np.zeros((n, 3))
         self._offset_turned = np.zeros((n, 3))
 
-    def start_episode(self) -> None:
-        """At the reset: the scanners start afresh, the torso's heading is the reference."""
-        for scanner in self.scanners:
-            scanner.reset()
+    def start_episode(self, rng: np.random.Generator) -> None:
+        """At the reset: the scanners start afresh, each on its own noise stream spawned from
+        ``rng`` (the env's; spawning draws nothing from it, and without scanners nothing is
+        spawned, so the other models' streams stay as they were); the torso's heading is the
+        reference."""
+        streams = rng.spawn(len(self.scanners)) if self.scanners else []
+        for scanner, stream in zip(self.scanners, streams, strict=True):
+            scanner.reset(stream)
         self.heading0 = self.human.torso_heading(self.data)
 
-    def write(self, obs: np.ndarray, mocap: MotionCapture, time: float, rng: np.random.Generator,
-              controllers: tuple) -> None:
+    def write(self, obs: np.ndarray, mocap: MotionCapture, time: float, controllers: tuple) -> None:
         """Every robot's row of ``obs`` (n_robots, obs_size) from the loop's sensing (its
-        ``read_sensors`` and ``read_states`` run first); ``time`` [s] and ``rng`` drive the
-        scanners, whose points go to a controller that avoids obstacles."""
+        ``read_sensors`` and ``read_states`` run first); ``time`` [s] drives the scanners,
+        whose points go to a controller that avoids obstacles."""
         b, task, v_h_rep, age = self.buffers, self.task, mocap.reported_velocity, mocap.age
         turned = self.turned_offsets()
         for i, io in enumerate(self.robots):
@@ -72,12 +85,29 @@ class ObservationWriter:
                 task.angular_row(obs[i], io.wrist_torque(self.data, self._tau_ee[i]), mocap.reported_yaw_rate,
                                  state.p_world_ee, b.p_h, io.f_tare_world)
         for i, scanner in enumerate(self.scanners):
-            if scanner.update(self.model, self.data, time, rng):
-                ctrl = controllers[i]
-                if ctrl.avoidance is not None:  # the robot avoids what its own scanner sees
-                    ctrl.set_obstacles(scanner.points_world(ctrl.avoidance.influence_distance + 0.5))
+            if scanner.update(self.model, self.data, time):
+                reach = obstacle_reach(controllers[i])
+                if reach is not None:  # the robot avoids what its own scanner sees
+                    controllers[i].set_obstacles(scanner.points_world(reach))
             obs[i, task.lidar_start:] = scanner.ranges
         task.clip_observations(obs)
+
+    def compiled_lidar(self, controllers: tuple, duration: float) -> dict | None:
+        """The scanners for the compiled bookkeeping's next ``duration`` [s] (``book_lidar.hpp``,
+        what :meth:`write` does with them): each one's :meth:`LaserScanner.compiled_state`,
+        its reach (:func:`obstacle_reach`, -1 where the robot does not avoid) and its
+        controller's obstacle buffers; None without scanners."""
+        if not self.scanners:
+            return None
+        robots = []
+        for scanner, ctrl in zip(self.scanners, controllers, strict=True):
+            reach = obstacle_reach(ctrl)
+            entry = {**scanner.compiled_state(duration), "reach": -1.0 if reach is None else reach}
+            if reach is not None:
+                buffers = ctrl.state_buffers()
+                entry["obstacles"], entry["n_obstacles"] = buffers["obstacles"], buffers["n_obstacles"]
+            robots.append(entry)
+        return {"start": self.task.lidar_start, "scanners": robots}
 
     def turned_offsets(self) -> np.ndarray | None:
         """The initial ee-to-human offsets turned with the human's torso since the reset, (n, 3)

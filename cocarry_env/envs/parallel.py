@@ -310,7 +310,7 @@ class CoCarryEnv(ParallelEnv):
         for sensor in self._wrist:
             sensor.reset(self.np_random)
         self.safety.reset()
-        self._sensing.start_episode()
+        self._sensing.start_episode(self.np_random)
         self._obj_p0 = self.data.xpos[self._obj_body].copy()
         self.task.start_episode([io.state.p_world_ee - self._p_h for io in self.robots], self._obj_p0[2],
                                 self.data.warning.number, self._episode_len)
@@ -448,7 +448,7 @@ class CoCarryEnv(ParallelEnv):
         """The observations from the loop's sensing (``read_sensors``, ``read_states``: the
         caller runs them first; :class:`cocarry_env.envs.observations.ObservationWriter`); and
         (``count_contacts``) the contacts per pair class the infos report."""
-        self._sensing.write(self._obs, self.mocap, self.time, self.np_random, self.controllers)
+        self._sensing.write(self._obs, self.mocap, self.time, self.controllers)
         if count_contacts:
             self._contacts.count(self.data)
 
@@ -551,6 +551,12 @@ class CoCarryEnv(ParallelEnv):
         """The wrist sensors' model in this episode (``EnvConfig.wrist_faults`` or
         ``wrist_sensor``'s, with a ``wrist_noise_std`` reset option applied)."""
         return self._wrist_faults
+
+    @property
+    def sensing(self) -> ObservationWriter:
+        """The writer of the observation rows from the loop's sensing (each robot's laser
+        scanner in its ``scanners``)."""
+        return self._sensing
 
     @property
     def object_body(self) -> int:

@@ -313,8 +313,13 @@ struct Yaw {
 // and the sensing models they read: a fault-free motion capture (sensing/mocap.py: sampling on
 // the grid t0 + k / rate, the Ornstein-Uhlenbeck velocity noise from normal draws Python takes
 // from the copy's own noise stream at the reset, the latency's ring buffer) and the ideal wrist
-// sensor (sensing/wrist.py: the clip to its range). Python fills it at every reset (set_book,
-// from TaskRules.compiled_book); tests/test_vector.py checks the episodes against CoCarryEnv's.
+// sensor (sensing/wrist.py: the clip to its range), and each robot's laser scanner
+// (book_lidar.hpp: sensing/lidar.py's scan with mj_multiRay, its points to the base avoidance,
+// its ranges into the rows). Python fills it at every reset (set_book, from
+// TaskRules.compiled_book); tests/test_vector.py and tests/test_vector_lidar.py check the
+// episodes against CoCarryEnv's.
+#include "book_lidar.hpp"
+
 struct Book {
   bool on = false;
   // Motion capture (MotionCapture's fields of the same names).
@@ -341,6 +346,7 @@ struct Book {
   Buffer qacc, xpos, v_d_prev;
   int obj_body = 0;
   py::array_t<long long> obs_clipped;
+  Lidar lidar;  // off without EnvConfig.lidar
 };
 
 class FastLoop {
@@ -790,6 +796,8 @@ class FastLoop {
     k.obj_body = b["obj_body"].cast<int>();
     if (k.obj_body < 0 || 3 * (k.obj_body + 1) > k.xpos.size)
       throw std::invalid_argument("set_book: object body outside xpos");
+    if (b.contains("lidar"))
+      k.lidar.set(b["lidar"].cast<py::dict>(), n_robots(), k.obs_dim, k.xpos.size / 3, qpos_.size);
     k.v_d_prev = Buffer(b["v_d_prev"], 3 * static_cast<py::ssize_t>(robots_.size()), "v_d_prev");
     k.obs_clipped = b["obs_clipped"].cast<py::array_t<long long>>();
     if (k.obs_clipped.size() != static_cast<py::ssize_t>(robots_.size()))
@@ -828,6 +836,7 @@ class FastLoop {
         }
         observation_row(o, f, r.row, r.terms.p.data(), r.terms.twist.data());
       }
+      if (b.lidar.on) lidar_scans(t, obs);
       clip_observations(obs);
       double plan[3], plan_v[3];
       plan_at(t, plan, plan_v);
@@ -921,9 +930,16 @@ class FastLoop {
   }
 
   // One mj_step with MuJoCo's fatal errors caught (see fast_loop_on_mujoco_error).
-  // The handler slot is process-wide: BatchStepper installs it once around its threads
-  // (handler_held_), since per-step swaps from several threads would race.
   bool guarded_step() {
+    return guarded([this] { mj_step_(m_, d_); });
+  }
+
+  // A call into MuJoCo with its fatal errors caught: false if one jumped out of it. `call`
+  // must own nothing with a destructor (the jump skips its frames). The handler slot is
+  // process-wide: BatchStepper installs it once around its threads (handler_held_), since
+  // per-step swaps from several threads would race.
+  template <class Call>
+  bool guarded(Call&& call) {
     std::jmp_buf here;
     ErrorHandler previous = *error_slot_;
     g_mujoco_error_jump = &here;
@@ -936,7 +952,7 @@ class FastLoop {
       if (!handler_held_) *error_slot_ = previous;
       return false;
     }
-    mj_step_(m_, d_);
+    call();
     g_mujoco_error_jump = nullptr;  // this frame ends here: no later error may jump into it
     if (!handler_held_) *error_slot_ = previous;
     return true;
@@ -1031,6 +1047,20 @@ class FastLoop {
     b.ring_t[j] = t;
     for (int a = 0; a < 3; ++a) b.ring_v[3 * j + a] = v[a];
     ++b.count;
+  }
+
+  // ObservationWriter.write's scans (book_lidar.hpp), robot by robot: a due scan (its near
+  // returns to the robot's avoidance), then the held ranges into the robot's row.
+  void lidar_scans(double t, double* obs) {
+    auto& b = book_;
+    for (const Robot& r : robots_) {
+      if (b.lidar.due_now(r.row, t)) {
+        if (!guarded([&] { b.lidar.cast(r.row, m_, d_, b.xpos.data, qpos_.data); }))
+          throw cocarry::SimulationFailure(std::string("MuJoCo error in mj_multiRay: ") + g_mujoco_error_message);
+        b.lidar.finish(r.row);
+      }
+      b.lidar.write(r.row, obs + static_cast<py::ssize_t>(r.row) * b.obs_dim);
+    }
   }
 
   // ---- The task's rules (cocarry_env/task/rules.py, TaskRules), function by function.

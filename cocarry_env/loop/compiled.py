@@ -71,15 +71,20 @@ def available() -> bool:
 
 
 @functools.cache
-def _mujoco_addresses() -> tuple[int, int]:
-    """Addresses of ``mj_step`` and of the ``mju_user_error`` handler slot in the MuJoCo
-    library the Python bindings already loaded (the loop installs its own handler there while
-    it steps, so a MuJoCo error raises SimulationError instead of ending the process)."""
+def _mujoco_library() -> ctypes.CDLL:
+    """The MuJoCo library the Python bindings already loaded."""
     pkg = os.path.dirname(mujoco.__file__)
     names = [n for n in os.listdir(pkg) if n.startswith("libmujoco.so")]
     if not names:
         raise ConfigError(f"libmujoco.so not found next to the mujoco bindings in {pkg}")
-    lib = ctypes.CDLL(os.path.join(pkg, sorted(names)[-1]))
+    return ctypes.CDLL(os.path.join(pkg, sorted(names)[-1]))
+
+
+def _mujoco_addresses() -> tuple[int, int]:
+    """Addresses of ``mj_step`` and of the ``mju_user_error`` handler slot in the MuJoCo
+    library (the loop installs its own handler there while it steps, so a MuJoCo error raises
+    SimulationError instead of ending the process)."""
+    lib = _mujoco_library()
     slot = ctypes.c_void_p.in_dll(lib, "mju_user_error")
     return ctypes.cast(lib.mj_step, ctypes.c_void_p).value, ctypes.addressof(slot)
 
@@ -283,6 +288,9 @@ class CompiledLoop:
         cocarry_env/envs/batched.py fills it at every reset); the human's hold targets, constant over
         the episode, written once here."""
         self.prepare_run()
+        if "lidar" in book:  # the scanners cast their rays with the library's mj_multiRay
+            multi_ray = ctypes.cast(_mujoco_library().mj_multiRay, ctypes.c_void_p).value
+            book = {**book, "lidar": {**book["lidar"], "multi_ray": multi_ray}}
         self._loop.set_book(book)
 
     def set_path(self, path: PathPlan) -> None:

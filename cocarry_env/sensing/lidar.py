@@ -7,12 +7,18 @@ one 360 deg ring of ``n_beams`` rays from the base centre at ``height`` above th
 with ``mj_multiRay`` against every geom except the robot's own base body, on a fixed
 schedule of ``1 / rate`` s, at the first env step at or after each due time (sample and hold
 between scans), ranges clipped to ``[range_min, range_max]``
-(no return reads ``range_max``) with Gaussian noise ``noise_std``, drawn from the env's
-generator. 72 beams (5 deg) stand for the real scanners' 0.25-0.36 deg: enough to see a
+(no return reads ``range_max``) with Gaussian noise ``noise_std``, drawn from the scanner's own
+stream (a child generator the env spawns for each scanner at every reset, after the motion
+capture's and the wrist sensors', so the scans' draws do not shift any other model's and a
+batch can draw a whole episode's noise at the reset: :meth:`LaserScanner.noise_draws`). 72 beams (5 deg) stand for the real scanners' 0.25-0.36 deg: enough to see a
 pillar, a wall's edge and a doorway; raise it for finer work (the cost is linear in it).
 
 Beam ``k`` points at ``yaw + 2 pi k / n_beams`` in the world (``yaw`` the base's heading):
 beam 0 straight ahead. Only this robot's own scan reaches its observation (no shared map).
+
+The batched env's compiled bookkeeping casts the same scan from C++
+(``cocarry_env/loop/book_lidar.hpp``) on this scanner's buffers (:meth:`LaserScanner.compiled_state`),
+checked against :meth:`LaserScanner.scan` in ``tests/test_vector_lidar.py``.
 """
 
 from __future__ import annotations
@@ -88,28 +94,36 @@ class LaserScanner:
         self._dist = np.zeros(n)
         self._origin = np.zeros(3)
         self.ranges = np.full(n, config.range_max)
-        self._next = 0.0
+        self._due = np.zeros(1)  # the next scan's due time [s] (an array: the C++ scan writes it)
+        self._rng: np.random.Generator | None = None
 
-    def reset(self) -> None:
-        self._next = 0.0
+    def reset(self, rng: np.random.Generator | None = None) -> None:
+        """Start an episode: the schedule from t = 0, every range at ``range_max``.
+
+        Args:
+            rng: the scanner's own noise stream (the env spawns one per scanner); None: no noise.
+        """
+        self._due[0] = 0.0
         self.ranges[:] = self.config.range_max
+        self._rng = rng
 
-    def update(self, model: mujoco.MjModel, data: mujoco.MjData, t: float, rng: np.random.Generator) -> bool:
+    def update(self, model: mujoco.MjModel, data: mujoco.MjData, t: float) -> bool:
         """Scan if one is due at time ``t`` [s]; returns whether it scanned."""
-        if t + 1e-12 < self._next:
+        if t + 1e-12 < self._due[0]:
             return False
         # A fixed schedule (not "one period after the last scan"): scans happen at the first
         # update at or after each due time, so the mean rate is the configured one even when it
         # does not divide the caller's rate; a long gap does not cause a burst of catch-up scans.
         period = 1.0 / self.config.rate
-        self._next += period
-        if self._next <= t:
-            self._next = t + period
-        self.scan(model, data, rng)
+        self._due[0] += period
+        if self._due[0] <= t:
+            self._due[0] = t + period
+        self.scan(model, data)
         return True
 
-    def scan(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator | None) -> np.ndarray:
-        """Cast the rays now; the ranges [m], (n_beams,) (also in :attr:`ranges`)."""
+    def scan(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        """Cast the rays now; the ranges [m], (n_beams,) (also in :attr:`ranges`), with noise
+        from the stream :meth:`reset` was given."""
         cfg = self.config
         self._origin[:2] = data.xpos[self._body, :2]
         self._origin[2] = cfg.height
@@ -119,10 +133,33 @@ class LaserScanner:
         mujoco.mj_multiRay(model, data, self._origin, self._vec.reshape(-1), None, True, self._body,
                            self._geom, self._dist, None, cfg.n_beams, cfg.range_max)
         r = np.where(self._geom >= 0, self._dist, cfg.range_max)
-        if rng is not None and cfg.noise_std > 0:
-            r = r + rng.normal(0.0, cfg.noise_std, size=r.shape)
+        if self._rng is not None and cfg.noise_std > 0:
+            r += cfg.noise_std * self._rng.standard_normal(cfg.n_beams)
         np.clip(r, cfg.range_min, cfg.range_max, out=self.ranges)
         return self.ranges
+
+    def noise_draws(self, duration: float) -> np.ndarray:
+        """The range noise's next standard normal draws, one row per scan, enough for every scan
+        of the next ``duration`` [s] ((k, n_beams)), taken from the scanner's stream in the
+        order :meth:`scan` would take them (the batched env's compiled bookkeeping consumes
+        them; this model then draws no more). Empty without noise."""
+        if self._rng is None or self.config.noise_std == 0.0:
+            return np.zeros((0, self.config.n_beams))
+        # Scans are at least one period apart (the schedule above): one per period, plus the ends.
+        rows = int(math.ceil(max(duration, 0.0) * self.config.rate)) + 2
+        return self._rng.standard_normal((rows, self.config.n_beams))
+
+    def compiled_state(self, duration: float) -> dict:
+        """What the compiled scan (``book_lidar.hpp``) runs on for the next ``duration`` [s]:
+        the config, the body and yaw joint, this scanner's own buffers (the C++ scan writes
+        :attr:`ranges`, the origin, the beam directions and the due time in place, so
+        :meth:`points_world` still reads the last scan) and the episode's noise draws."""
+        cfg = self.config
+        return {"n_beams": cfg.n_beams, "range_min": cfg.range_min, "range_max": cfg.range_max,
+                "noise_std": cfg.noise_std, "rate": cfg.rate, "height": cfg.height,
+                "angles": self._angles, "body": self._body, "yaw_qpos": self._yaw, "due": self._due,
+                "ranges": self.ranges, "origin": self._origin, "vec": self._vec,
+                "draws": self.noise_draws(duration)}
 
     def points_world(self, below: float) -> np.ndarray:
         """The last scan's returns closer than ``below`` [m] to the scanner, as world (x, y)

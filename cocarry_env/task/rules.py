@@ -61,8 +61,8 @@ _F_EE, _V_H, _OFFSET, _V_EE, _PREV_ACTION, _AGE = (
 _TAU_EE, _OMEGA_H, _R_EE_H, _F_TARE = (
     ANGULAR_OBS_SLICES["tau_ee_world"], ANGULAR_OBS_SLICES["omega_h_z"].start,
     ANGULAR_OBS_SLICES["r_ee_human"], ANGULAR_OBS_SLICES["f_tare_world"])
-# The standard layout's size and entry starts, in the compiled Book's order.
-_LAYOUT = (OBS_SIZE, _F_EE.start, _V_H.start, _OFFSET.start, _V_EE.start, _PREV_ACTION.start, _AGE.start)
+# The standard layout's entry starts, in the compiled Book's order (after the row's size).
+_LAYOUT = (_F_EE.start, _V_H.start, _OFFSET.start, _V_EE.start, _PREV_ACTION.start, _AGE.start)
 
 
 class TaskRules:
@@ -221,7 +221,7 @@ class TaskRules:
         (``CompiledLoop.set_book``): these rules' values, the object's body, MjData's views
         the rules read, the motion capture's state (``MotionCapture.ring_state`` with its
         ``draws``) and the wrist sensor's range [N]."""
-        return {**mocap_state, "slices": list(_LAYOUT), "low": self.obs_low.tolist(),
+        return {**mocap_state, "slices": [self.obs_size, *_LAYOUT], "low": self.obs_low.tolist(),
                 "high": self.obs_high.tolist(), "offset0": self.offset0.ravel().tolist(),
                 "saturation": list(wrist_saturation), "max_age": MAX_AGE, "obj_z0": self.obj_z0,
                 "drop_height": self.drop_height, "episode_len": self.episode_len,
