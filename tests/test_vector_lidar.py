@@ -132,3 +132,27 @@ def test_the_scanners_noise_has_its_own_stream():
 def test_a_scanner_no_longer_sends_the_batch_to_python():
     cfg = build_config("closet_pillar", TEAM)
     assert cfg.lidar is not None and python_bookkeeping_reason(cfg, False) is None
+
+
+def test_scanners_on_robots_that_do_not_avoid_run_the_single_envs_episodes():
+    """Scanners whose returns only reach the rows (no avoidance), at a rate that does not divide
+    the policy's, with noise: the compiled bookkeeping's episodes are CoCarryEnv's to 1e-9
+    (observations, rewards, flags, reasons, reward parts, clip counts), through the next-step
+    autoreset."""
+    from test_vector import COMPILED, _run_against, _stack
+
+    over = {**COMPILED, "lidar": LaserConfig(rate=30.0, noise_std=0.05, n_beams=36), "max_cycles": 80}
+    batch = BatchedCoCarryEnv("straps", 2, num_threads=2, team="moca,kairos", **over)
+    assert batch.bookkeeping == "compiled" and all(c.avoidance is None for c in batch.envs[0].controllers)
+    singles = [make("straps", team="moca,kairos", **over) for _ in range(2)]
+    obs, _ = batch.reset(seed=[3, 4])
+    for k, env in enumerate(singles):
+        np.testing.assert_allclose(obs[k], _stack(env.reset(seed=3 + k)[0], batch.agents), rtol=0, atol=1e-9)
+    start = batch.envs[0].task.lidar_start
+    assert (obs[:, :, start:] < over["lidar"].range_max).any()  # the team and the load are in sight
+    steps, _, trunc = _run_against(batch, singles)
+    assert trunc.all() and steps == over["max_cycles"]
+    obs, *_ = batch.step(np.zeros((2, batch.n_agents, 3)))  # next-step autoreset
+    for k, env in enumerate(singles):
+        np.testing.assert_allclose(obs[k], _stack(env.reset()[0], batch.agents), rtol=0, atol=1e-9)
+    _run_against(batch, singles, seed=1)

@@ -118,7 +118,7 @@ struct Lidar {
   // ObservationWriter.write gives the avoidance: points_world(reach) into the controller's buffer.
   void finish(int row) {
     LidarScanner& s = scanners[row];
-    const bool noisy = noise_std > 0.0 && !s.draws.empty();
+    const bool noisy = noise_std > 0.0;
     if (noisy && s.next_draw + n_beams > s.draws.size())
       throw std::runtime_error("laser scanner: the episode's noise draws are used up");
     for (int k = 0; k < n_beams; ++k) {
