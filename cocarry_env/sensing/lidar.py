@@ -10,15 +10,17 @@ between scans), ranges clipped to ``[range_min, range_max]``
 (no return reads ``range_max``) with Gaussian noise ``noise_std``, drawn from the scanner's own
 stream (a child generator the env spawns for each scanner at every reset, after the motion
 capture's and the wrist sensors', so the scans' draws do not shift any other model's and a
-batch can draw a whole episode's noise at the reset: :meth:`LaserScanner.noise_draws`). 72 beams (5 deg) stand for the real scanners' 0.25-0.36 deg: enough to see a
-pillar, a wall's edge and a doorway; raise it for finer work (the cost is linear in it).
+batch can draw a whole episode's noise at the reset: :meth:`LaserScanner.noise_draws`).
+72 beams (5 deg) stand for the real scanners' 0.25-0.36 deg: enough to see a pillar, a wall's
+edge and a doorway; raise it for finer work (the cost is linear in it).
 
 Beam ``k`` points at ``yaw + 2 pi k / n_beams`` in the world (``yaw`` the base's heading):
 beam 0 straight ahead. Only this robot's own scan reaches its observation (no shared map).
 
 The batched env's compiled bookkeeping casts the same scan from C++
-(``cocarry_env/loop/book_lidar.hpp``) on this scanner's buffers (:meth:`LaserScanner.compiled_state`),
-checked against :meth:`LaserScanner.scan` in ``tests/test_vector_lidar.py``.
+(``cocarry_env/loop/book_lidar.hpp``) on this scanner's buffers
+(:meth:`LaserScanner.compiled_state`), checked against :meth:`LaserScanner.scan` in
+``tests/test_vector_lidar.py``.
 """
 
 from __future__ import annotations
