@@ -156,3 +156,19 @@ def test_scanners_on_robots_that_do_not_avoid_run_the_single_envs_episodes():
     for k, env in enumerate(singles):
         np.testing.assert_allclose(obs[k], _stack(env.reset()[0], batch.agents), rtol=0, atol=1e-9)
     _run_against(batch, singles, seed=1)
+
+
+@pytest.mark.parametrize("rate", [30.0, 40.0, 1000.0])
+def test_an_episodes_noise_draws_cover_its_scans_and_no_more(rate):
+    """One row per scan the schedule can take in the episode (at most one per update, at least a
+    period apart), plus two: a 1 kHz scanner at a 100 Hz policy draws per step, not per ms."""
+    env = make("straps", team="moca", settle_time=0.0, lidar=LaserConfig(rate=rate))
+    env.reset(seed=0)
+    sc = LaserScanner(env.model, env.model.body("moca_0/base_link").id, int(env.robots[0].qpos_idx[2]),
+                      LaserConfig(rate=rate))
+    sc.reset(np.random.default_rng(0))
+    duration, dt = 3.0, env.dt
+    sc.update(env.model, env.data, 0.0)  # the reset's scan
+    rows = len(sc.noise_draws(duration, dt))
+    scans = sum(sc.update(env.model, env.data, k * dt) for k in range(1, round(duration / dt) + 1))
+    assert scans <= rows <= scans + 3

@@ -102,7 +102,7 @@ class ObservationWriter:
         robots = []
         for scanner, ctrl in zip(self.scanners, controllers, strict=True):
             reach = obstacle_reach(ctrl)
-            entry = {**scanner.compiled_state(duration), "reach": -1.0 if reach is None else reach}
+            entry = {**scanner.compiled_state(duration, self.dt), "reach": -1.0 if reach is None else reach}
             if reach is not None:
                 buffers = ctrl.state_buffers()
                 entry["obstacles"], entry["n_obstacles"] = buffers["obstacles"], buffers["n_obstacles"]

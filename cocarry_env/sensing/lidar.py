@@ -140,28 +140,32 @@ class LaserScanner:
         np.clip(r, cfg.range_min, cfg.range_max, out=self.ranges)
         return self.ranges
 
-    def noise_draws(self, duration: float) -> np.ndarray:
+    def noise_draws(self, duration: float, update_dt: float) -> np.ndarray:
         """The range noise's next standard normal draws, one row per scan, enough for every scan
-        of the next ``duration`` [s] ((k, n_beams)), taken from the scanner's stream in the
-        order :meth:`scan` would take them (the batched env's compiled bookkeeping consumes
-        them; this model then draws no more). Empty without noise."""
+        of the next ``duration`` [s] with :meth:`update` called every ``update_dt`` [s]
+        ((k, n_beams)), taken from the scanner's stream in the order :meth:`scan` would take
+        them (the batched env's compiled bookkeeping consumes them; this model then draws no
+        more). Empty without noise."""
         if self._rng is None or self.config.noise_std == 0.0:
             return np.zeros((0, self.config.n_beams))
-        # Scans are at least one period apart (the schedule above): one per period, plus the ends.
-        rows = int(math.ceil(max(duration, 0.0) * self.config.rate)) + 2
+        # Scans are at least one period apart (the schedule above) and one update at most: one
+        # per period or update, plus the ends.
+        gap = max(1.0 / self.config.rate, update_dt)
+        rows = int(math.ceil(max(duration, 0.0) / gap)) + 2
         return self._rng.standard_normal((rows, self.config.n_beams))
 
-    def compiled_state(self, duration: float) -> dict:
-        """What the compiled scan (``book_lidar.hpp``) runs on for the next ``duration`` [s]:
-        the config, the body and yaw joint, this scanner's own buffers (the C++ scan writes
-        :attr:`ranges`, the origin, the beam directions and the due time in place, so
-        :meth:`points_world` still reads the last scan) and the episode's noise draws."""
+    def compiled_state(self, duration: float, update_dt: float) -> dict:
+        """What the compiled scan (``book_lidar.hpp``) runs on for the next ``duration`` [s],
+        updated every ``update_dt`` [s]: the config, the body and yaw joint, this scanner's own
+        buffers (the C++ scan writes :attr:`ranges`, the origin, the beam directions and the
+        due time in place, so :meth:`points_world` still reads the last scan) and the
+        episode's noise draws."""
         cfg = self.config
         return {"n_beams": cfg.n_beams, "range_min": cfg.range_min, "range_max": cfg.range_max,
                 "noise_std": cfg.noise_std, "rate": cfg.rate, "height": cfg.height,
                 "angles": self._angles, "body": self._body, "yaw_qpos": self._yaw, "due": self._due,
                 "ranges": self.ranges, "origin": self._origin, "vec": self._vec,
-                "draws": self.noise_draws(duration)}
+                "draws": self.noise_draws(duration, update_dt)}
 
     def points_world(self, below: float) -> np.ndarray:
         """The last scan's returns closer than ``below`` [m] to the scanner, as world (x, y)
