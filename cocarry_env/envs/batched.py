@@ -8,18 +8,20 @@ runs in C++ with the GIL released, over ``num_threads`` worker threads
 (:class:`cocarry_env.loop.compiled.BatchRunner`), in one of two ways (:attr:`BatchedCoCarryEnv.bookkeeping`):
 
 - ``"compiled"`` (wherever :func:`python_bookkeeping_reason` finds nothing against it: no infos,
-  a scanner-free config without the protective stop): each copy's ticks, a kinematics-only
-  sensing pass and the env's per-step bookkeeping (the whole motion capture: sampling, velocity
-  and yaw-rate noise, dropouts and freezes, latency (``book_mocap.hpp``); the wrist sensor with
-  its faults: bias drift, noise, spikes, saturation and its counts, the ``median3`` filter
-  (``book_wrist.hpp``); the randomness of both drawn at each reset from the sensors' own
-  streams; the observation rows with the angular extension's entries and the offsets turned
-  with the torso's yaw joint on turning paths, the divergence check, the drop test, the
-  truncation, the reward and its parts) in one dispatch, ``_fast_loop.cpp``'s Book, checked
-  against the Python code it mirrors. The copies' Python sensor models, ``safety`` monitors,
-  limit and contact counters, ``observation_rows`` and ``robots[i].state`` are then not kept
-  between resets (the wrist sensors' counts are the Book's:
-  :meth:`BatchedCoCarryEnv.wrist_state`).
+  a config without the protective stop): each copy's ticks, a kinematics-only sensing pass
+  and the env's per-step bookkeeping (the whole motion capture: sampling, velocity and yaw-rate
+  noise, dropouts and freezes, latency (``book_mocap.hpp``); the wrist sensor with its faults:
+  bias drift, noise, spikes, saturation and its counts, the ``median3`` filter
+  (``book_wrist.hpp``); each robot's laser scan with its noise and its points for the base
+  avoidance (``book_lidar.hpp``); the randomness of all three drawn at each reset from the
+  sensors' own streams; the observation rows with the angular extension's entries and the
+  offsets turned with the torso's yaw joint on turning paths, the divergence check, the drop
+  test, the truncation, the reward and its parts) in one dispatch, ``_fast_loop.cpp``'s Book,
+  checked against the Python code it mirrors. The copies' Python sensor models, ``safety``
+  monitors, limit and contact counters, ``observation_rows`` and ``robots[i].state`` are then
+  not kept between resets (the wrist sensors' counts are the Book's:
+  :meth:`BatchedCoCarryEnv.wrist_state`; the scanners' ranges, origin, beams and schedule are
+  kept: the C++ scan writes them in place).
 - ``"python"``: the ticks, then the loop's sensing, in C++; then in Python, per copy, the
   bookkeeping :meth:`CoCarryEnv.step` runs (the same code, through the env's public step
   parts: ``take_actions``, ``finish_ticks``, ``judge_step``, ``reward_parts``, ``step_infos``).
@@ -59,8 +61,8 @@ is raised.
 
 Not supported (refused at construction with a ConfigError naming the field): ``action_mode
 = "joint"`` (actions differ in size per robot), ``backend = "python"`` (the batch steps the
-compiled loop), and rendering. Base obstacle avoidance runs in the compiled loop; its scanner
-(``EnvConfig.lidar``) keeps the bookkeeping in Python (:func:`python_bookkeeping_reason`). A
+compiled loop), and rendering. Base obstacle avoidance runs in the compiled loop, its scanner
+(``EnvConfig.lidar``) in the compiled bookkeeping. A
 batch with the compiled bookkeeping refuses (ConfigError at the reset) reset options that bring
 what it does not model: none today (a ``mocap`` option, faults and noise included, and
 ``wrist_noise_std`` are taken). Faults scheduled on a copy's ``mocap`` after its reset
@@ -104,11 +106,10 @@ def python_bookkeeping_reason(config: EnvConfig, infos: bool) -> str | None:
     """Why a batch of ``config`` keeps the per-step bookkeeping in Python (each copy's
     CoCarryEnv code, under the GIL), or None where the compiled one runs it (``_fast_loop.cpp``'s
     Book: any motion capture (its noise draws and fault windows taken at each reset), either
-    twist action mode, the wrist sensor with every fault, turning paths, no scanner, no
-    protective stop, no infos)."""
+    twist action mode, the wrist sensor with every fault, turning paths, the laser scanners
+    (their noise drawn at each reset too), no protective stop, no infos)."""
     reasons = [
         (infos, "infos=True"),
-        (config.lidar is not None, "EnvConfig.lidar"),
         (config.protective_stop, "EnvConfig.protective_stop"),
     ]
     return next((why for on, why in reasons if on), None)
@@ -121,8 +122,13 @@ def _book(env: CoCarryEnv) -> dict[str, Any]:
              "faults": m.fault_windows(duration)}
     torque = ([{"row": i, **io.wrist_torque_constants()} for i, io in enumerate(env.robots)]
               if env.angular else None)
-    return {**env.task.compiled_book(env.data, env.object_body, mocap, env.wrist_faults.saturation, torque),
-            **env.observation_writer.compiled_book(duration)}
+    writer = env.observation_writer
+    book = {**env.task.compiled_book(env.data, env.object_body, mocap, env.wrist_faults.saturation, torque),
+            **writer.compiled_book(duration)}
+    lidar = writer.compiled_lidar(env.controllers, duration - env.time)
+    if lidar is not None:  # the scanners (book_lidar.hpp), on their own buffers and noise draws
+        book["lidar"] = lidar
+    return book
 
 
 def _default_threads(n_envs: int) -> int:

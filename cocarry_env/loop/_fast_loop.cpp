@@ -320,11 +320,16 @@ struct Yaw {
 // sampling on the grid t0 + k / rate, the velocity and yaw-rate noise, dropouts and freezes,
 // the latency's ring buffer, from the draws and fault windows Python takes from the copy's own
 // streams at the reset), the wrist sensor with its faults (book_wrist.hpp's WristBook:
-// sensing/wrist.py's WristSensor.measure, its draws taken by Python at the reset) and the start
+// sensing/wrist.py's WristSensor.measure, its draws taken by Python at the reset), the start
 // offsets turned with the torso's yaw joint (book_wrist.hpp's TurnBook:
-// ObservationWriter.turned_offsets). Python fills it at every reset (set_book, from
-// TaskRules.compiled_book and ObservationWriter.compiled_book); tests/test_vector.py,
-// tests/test_vector_mocap.py and tests/test_vector_wrist.py check the episodes against CoCarryEnv's.
+// ObservationWriter.turned_offsets) and each robot's laser scanner (book_lidar.hpp:
+// sensing/lidar.py's scan with mj_multiRay, its points to the base avoidance, its ranges into
+// the rows). Python fills it at every reset (set_book, from TaskRules.compiled_book and
+// ObservationWriter's compiled_book and compiled_lidar); tests/test_vector.py,
+// tests/test_vector_mocap.py, tests/test_vector_wrist.py and tests/test_vector_lidar.py check
+// the episodes against CoCarryEnv's.
+#include "book_lidar.hpp"
+
 struct Book {
   bool on = false;
   MocapBook mocap;  // MotionCapture
@@ -342,6 +347,7 @@ struct Book {
   Buffer qacc, xpos, v_d_prev;
   int obj_body = 0;
   py::array_t<long long> obs_clipped;
+  Lidar lidar;  // off without EnvConfig.lidar
 };
 
 class FastLoop {
@@ -773,6 +779,8 @@ class FastLoop {
     k.obj_body = b["obj_body"].cast<int>();
     if (k.obj_body < 0 || 3 * (k.obj_body + 1) > k.xpos.size)
       throw std::invalid_argument("set_book: object body outside xpos");
+    if (b.contains("lidar"))
+      k.lidar.set(b["lidar"].cast<py::dict>(), n_robots(), k.obs_dim, k.xpos.size / 3, qpos_.size);
     k.v_d_prev = Buffer(b["v_d_prev"], 3 * static_cast<py::ssize_t>(robots_.size()), "v_d_prev");
     k.obs_clipped = b["obs_clipped"].cast<py::array_t<long long>>();
     if (k.obs_clipped.size() != static_cast<py::ssize_t>(robots_.size()))
@@ -819,6 +827,7 @@ class FastLoop {
         observation_row(o, f, r.row, r.terms.p.data(), r.terms.twist.data(), off0);
         if (b.angular.on) b.angular.angular_row(o, r.row, b.mocap.delivered[3], r.terms.p.data(), p_h_.data);
       }
+      if (b.lidar.on) lidar_scans(t, obs);
       clip_observations(obs);
       double plan[3], plan_v[3];
       plan_at(t, plan, plan_v);
@@ -920,9 +929,16 @@ class FastLoop {
   }
 
   // One mj_step with MuJoCo's fatal errors caught (see fast_loop_on_mujoco_error).
-  // The handler slot is process-wide: BatchStepper installs it once around its threads
-  // (handler_held_), since per-step swaps from several threads would race.
   bool guarded_step() {
+    return guarded([this] { mj_step_(m_, d_); });
+  }
+
+  // A call into MuJoCo with its fatal errors caught: false if one jumped out of it. `call`
+  // must own nothing with a destructor (the jump skips its frames). The handler slot is
+  // process-wide: BatchStepper installs it once around its threads (handler_held_), since
+  // per-step swaps from several threads would race.
+  template <class Call>
+  bool guarded(Call&& call) {
     std::jmp_buf here;
     ErrorHandler previous = *error_slot_;
     g_mujoco_error_jump = &here;
@@ -935,7 +951,7 @@ class FastLoop {
       if (!handler_held_) *error_slot_ = previous;
       return false;
     }
-    mj_step_(m_, d_);
+    call();
     g_mujoco_error_jump = nullptr;  // this frame ends here: no later error may jump into it
     if (!handler_held_) *error_slot_ = previous;
     return true;
@@ -947,6 +963,20 @@ class FastLoop {
         throw std::invalid_argument(std::string("fast loop: ") + what + " index out of range");
   }
 
+
+  // ObservationWriter.write's scans (book_lidar.hpp), robot by robot: a due scan (its near
+  // returns to the robot's avoidance), then the held ranges into the robot's row.
+  void lidar_scans(double t, double* obs) {
+    auto& b = book_;
+    for (const Robot& r : robots_) {
+      if (b.lidar.due_now(r.row, t)) {
+        if (!guarded([&] { b.lidar.cast(r.row, m_, d_, b.xpos.data, qpos_.data); }))
+          throw cocarry::SimulationFailure(std::string("MuJoCo error in mj_multiRay: ") + g_mujoco_error_message);
+        b.lidar.finish(r.row);
+      }
+      b.lidar.write(r.row, obs + static_cast<py::ssize_t>(r.row) * b.obs_dim);
+    }
+  }
 
   // ---- The task's rules (cocarry_env/task/rules.py, TaskRules), function by function.
 
