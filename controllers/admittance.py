@@ -158,6 +158,13 @@ class AdmittanceFilter:
         self._v[:] = v0
         self._v_f = tuple(self._v.tolist())
 
+    def coefficients(self, dt: float) -> tuple[Vec3, Vec3]:
+        """The exact discretisation at sample time ``dt`` [s]: per axis ``a = exp(-D dt / M)``
+        [-] and ``b = (1 - a) / D`` [m/(N s)] (what a compiled copy of the filter runs)."""
+        if dt != self._dt_cached:
+            self._coefficients(dt)
+        return self._a_f, self._b_f
+
     def _coefficients(self, dt: float) -> None:
         dt = check_dt(dt)
         a = np.exp(-self._damping * dt / self._mass)

@@ -109,8 +109,10 @@ def test_copies_run_the_single_envs_episodes(num_threads):
 @pytest.mark.parametrize("bookkeeping", ["python", "compiled"])
 def test_same_step_autoreset_keeps_the_final_observation(bookkeeping):
     over = {**SHORT, "max_cycles": 5}
+    if bookkeeping == "python":  # the wrist sensor's noise keeps the bookkeeping in Python
+        over["wrist_sensor"] = WristSensorConfig(noise_std=0.5)
     batch = BatchedCoCarryEnv("straps", 2, num_threads=1, team="moca", autoreset_mode="same_step",
-                              infos=bookkeeping == "python", **over)
+                              infos=True, **over)
     assert batch.bookkeeping == bookkeeping
     single = make("straps", team="moca", **over)
     batch.reset(seed=4)
@@ -269,8 +271,8 @@ def test_without_infos_the_episodes_are_the_same(protective_stop):
             reasons = x0["termination_reason"]
             break
     assert reasons == (["protective_stop"] if protective_stop else [None])
-    # Without infos the monitor runs only where it can stop the episode.
-    assert bool(batches[1].envs[0].safety.events) == protective_stop
+    # Both in C++ (the monitor's state is the compiled bookkeeping's, not the copies' Python one).
+    assert [b.bookkeeping for b in batches] == ["compiled", "compiled"]
 
 
 # Noise-free sensing, no infos: the batch's bookkeeping runs in C++ (Book in _fast_loop.cpp).
@@ -310,10 +312,8 @@ def test_compiled_bookkeeping_runs_the_single_envs_episodes(team, over):
 
 
 @pytest.mark.parametrize(("over", "infos", "reason"), [
-    ({}, True, "infos=True"),
     ({"mocap": MocapConfig(dropout_rate=1.0)}, False, "EnvConfig.mocap faults"),
     ({"wrist_sensor": WristSensorConfig(noise_std=0.5)}, False, "EnvConfig.wrist_faults"),
-    ({"protective_stop": True}, False, "EnvConfig.protective_stop"),
 ])
 def test_what_the_compiled_bookkeeping_leaves_to_python(over, infos, reason):
     batch = BatchedCoCarryEnv("straps", 1, num_threads=1, team="moca", infos=infos, **{**COMPILED, **over})

@@ -7,15 +7,18 @@ inner loop, so copy ``i`` reset with seed ``s`` runs the episode a ``CoCarryEnv`
 runs in C++ with the GIL released, over ``num_threads`` worker threads
 (:class:`cocarry_env.loop.compiled.BatchRunner`), in one of two ways (:attr:`BatchedCoCarryEnv.bookkeeping`):
 
-- ``"compiled"`` (wherever :func:`python_bookkeeping_reason` finds nothing against it: no infos,
-  a fault-free motion capture without yaw-rate noise, the noise-free wrist sensor, no scanner,
-  no protective stop, no torso yaw joint): each copy's ticks, a kinematics-only sensing pass and
-  the env's per-step bookkeeping (the motion capture with its velocity noise, the wrist
-  sensor's range, the observation rows, the divergence check, the drop test, the truncation,
-  the reward and its parts) in one dispatch, ``_fast_loop.cpp``'s Book, checked against the
-  Python code it mirrors. The copies' Python sensor models, ``safety`` monitors, limit and
-  contact counters, ``observation_rows`` and ``robots[i].state`` are then not kept between
-  resets.
+- ``"compiled"`` (wherever :func:`python_bookkeeping_reason` finds nothing against it: a
+  fault-free motion capture without yaw-rate noise, the noise-free wrist sensor, no scanner,
+  no torso yaw joint): each copy's ticks, a kinematics-only sensing pass and the env's
+  per-step bookkeeping (the motion capture with its velocity noise, the wrist sensor's range,
+  the observation rows, the divergence check, the drop test, the human safety monitor and its
+  protective stop, the truncation, the reward and its parts, and with infos on the infos'
+  arrays: Eq. 1 on each wrist, the limit counts, the sensing buffers) in one dispatch,
+  ``_fast_loop.cpp``'s Book (``book_safety.hpp``), checked against the Python code it
+  mirrors; then, in Python, the infos' contacts, obstacle clearances and path labels
+  (:meth:`StepInfos.measure_compiled`). The copies' Python sensor models, ``safety``
+  monitors, admittance filters, limit and contact counters, ``observation_rows`` and
+  ``robots[i].state`` are then not kept between resets.
 - ``"python"``: the ticks, then the loop's sensing, in C++; then in Python, per copy, the
   bookkeeping :meth:`CoCarryEnv.step` runs (the same code, through the env's public step
   parts: ``take_actions``, ``finish_ticks``, ``judge_step``, ``reward_parts``, ``step_infos``).
@@ -26,10 +29,12 @@ raises ActionError.
 Arrays: actions ``(n_envs, n_agents, 3)`` (the twist ``v_d`` [m/s], clipped to ``V_D_LIMIT``
 and counted as the env counts clips), observations ``(n_envs, n_agents, obs_dim)`` float64,
 rewards ``(n_envs, n_agents)``, terminations and truncations ``(n_envs,)`` (a copy's agents
-end together). Infos only when asked for (``infos=True``): one list per copy of the env's
-per-agent info dicts. Without them the copies skip what only the infos report (contact and
-limit counts, and the safety monitor unless ``protective_stop`` is on): the copies'
-``safety`` monitors and counters are then not kept.
+end together). Infos only when asked for: ``infos=True`` (or ``"dicts"``), one list per copy
+of the env's per-agent info dicts (the same keys and values as :class:`CoCarryEnv`'s);
+``infos="arrays"``, one ``(n_envs, n_agents, ...)`` array per key
+(:mod:`cocarry_env.envs.info_arrays`), the cheap form to leave on in training. Without infos
+the copies skip what only the infos report (contact and limit counts, Eq. 1 on the wrists,
+and the safety monitor unless ``protective_stop`` is on).
 
 Autoreset (Gymnasium 1.x's modes, :class:`gymnasium.vector.AutoresetMode`):
 
@@ -55,7 +60,9 @@ is raised.
 Not supported (refused at construction with a ConfigError naming the field): ``action_mode
 = "joint"`` (actions differ in size per robot), ``backend = "python"`` (the batch steps the
 compiled loop), and rendering. Base obstacle avoidance runs in the compiled loop; its scanner
-(``EnvConfig.lidar``) keeps the bookkeeping in Python (:func:`python_bookkeeping_reason`). A
+(``EnvConfig.lidar``) keeps the bookkeeping in Python (:func:`python_bookkeeping_reason`), as
+do the wrist sensor's faults (the compiled infos report the ideal sensor's counters: its
+saturated samples, no spikes, no drift). A
 batch with the compiled bookkeeping refuses (ConfigError at the reset) reset options that bring
 what it does not model: ``mocap`` with faults or yaw-rate noise, ``wrist_noise_std`` > 0.
 """
@@ -76,6 +83,7 @@ from gymnasium.vector.utils import batch_space
 
 from cocarry_env.config.env import EnvConfig
 from cocarry_env.envs.actions import V_D_LIMIT, BatchedLearnerActions
+from cocarry_env.envs.info_arrays import InfoArrays
 from cocarry_env.envs.parallel import CoCarryEnv
 from cocarry_env.errors import ActionError, ConfigError, SimulationError
 from cocarry_env.loop.compiled import BatchRunner
@@ -87,31 +95,37 @@ __all__ = ["AUTORESET_MODES", "BatchedCoCarryEnv", "SingleAgentVectorEnv", "pyth
 AUTORESET_MODES: tuple[str, ...] = ("next_step", "same_step", "disabled")
 
 
-_CODES = (None, None, "object_dropped", "physics_diverged")  # BatchRunner.step's codes
+_CODES = (None, None, "object_dropped", "physics_diverged", "protective_stop")  # BatchRunner.step's codes
+INFO_FORMS: tuple[object, ...] = (False, True, "dicts", "arrays")
 
 
 def python_bookkeeping_reason(config: EnvConfig, infos: bool) -> str | None:
     """Why a batch of ``config`` keeps the per-step bookkeeping in Python (each copy's
     CoCarryEnv code, under the GIL), or None where the compiled one runs it (``_fast_loop.cpp``'s
     Book: fault-free motion capture (velocity noise included, its draws taken at each reset),
-    the noise-free wrist sensor, no scanner, no protective stop, no torso yaw joint, no infos)."""
+    the noise-free wrist sensor, no scanner, no torso yaw joint; the safety monitor, its
+    protective stop and the infos run there too). ``infos`` is kept for callers' sake: it no
+    longer matters."""
     mocap, faults = config.mocap, WristFaults.resolve(config.wrist_faults, config.wrist_sensor)
     reasons = [
-        (infos, "infos=True"),
         (mocap.yaw_rate_noise_std > 0, "EnvConfig.mocap.yaw_rate_noise_std"),
         (mocap.dropout_rate > 0 or mocap.freeze_rate > 0, "EnvConfig.mocap faults"),
         (not faults.is_ideal, "EnvConfig.wrist_faults (or wrist_sensor.noise_std)"),
         (config.lidar is not None, "EnvConfig.lidar"),
-        (config.protective_stop, "EnvConfig.protective_stop"),
         (config.scene.human.has_yaw_joint, "HumanConfig.has_yaw_joint (turning paths)"),
     ]
     return next((why for on, why in reasons if on), None)
 
 
-def _book(env: CoCarryEnv) -> dict[str, Any]:
-    """A copy's constants and episode state for the compiled bookkeeping (after its reset)."""
+def _book(env: CoCarryEnv, info_rows: dict[str, np.ndarray] | None) -> dict[str, Any]:
+    """A copy's constants and episode state for the compiled bookkeeping (after its reset); with
+    ``info_rows`` (its rows of the batch's :class:`InfoArrays`) also its step infos."""
     mocap = {**env.mocap.ring_state(), "draws": env.mocap.noise_draws(env.task.episode_len)}
-    return env.task.compiled_book(env.data, env.object_body, mocap, env.wrist_faults.saturation)
+    book = env.task.compiled_book(env.data, env.object_body, mocap, env.wrist_faults.saturation)
+    book["safety"] = env.safety.compiled_book(on=info_rows is not None or env.safety.protective_stop)
+    if info_rows is not None:
+        book["infos"] = env.info_builder.compiled_book(info_rows, env.dt)
+    return book
 
 
 def _default_threads(n_envs: int) -> int:
@@ -129,7 +143,9 @@ class BatchedCoCarryEnv:
             default: one per available core, at most ``n_envs``.
         team: robot types, with a scenario name.
         autoreset_mode: ``"next_step"``, ``"same_step"`` or ``"disabled"`` (module doc).
-        infos: return the per-agent info dicts (costs about as much as a copy's step).
+        infos: ``False``; ``True`` (or ``"dicts"``): one list of per-agent info dicts per copy,
+            as :class:`CoCarryEnv` gives; ``"arrays"``: one ``(n_envs, n_agents, ...)`` array
+            per key (:mod:`cocarry_env.envs.info_arrays`; the cheap form, for training).
         **overrides: :func:`cocarry_env.make` overrides, with a scenario name.
 
     Raises:
@@ -165,7 +181,11 @@ class BatchedCoCarryEnv:
         self.obs_dim = first.obs_size
         self.dt = first.dt
         self.autoreset_mode = autoreset_mode
-        self.return_infos = bool(infos)
+        if not (isinstance(infos, bool) or (isinstance(infos, str) and infos in INFO_FORMS)):
+            raise ConfigError(f"infos must be False, True, 'dicts' or 'arrays', got {infos!r}")
+        self.return_infos = infos is not False
+        #: ``"dicts"``, ``"arrays"`` or None (no infos).
+        self.info_form = None if infos is False else "arrays" if infos == "arrays" else "dicts"
         self.single_observation_space = first.observation_space(self.agents[0])
         self.single_action_space = spaces.Box(-V_D_LIMIT, V_D_LIMIT, shape=(3,), dtype=np.float64)
         self.num_threads = _default_threads(self.n_envs) if num_threads is None else num_threads
@@ -188,6 +208,8 @@ class BatchedCoCarryEnv:
         self._parts = np.zeros((self.n_envs, 3, self.n_agents))
         self._codes = np.zeros(self.n_envs, dtype=np.int32)
         self._part_keys = first.task.reward_terms
+        self._info = InfoArrays(self.n_envs, self.n_agents, first.human.region_names) if self.return_infos else None
+        self._info_rows = [] if self._info is None else [self._info.rows(i) for i in range(self.n_envs)]
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | Sequence[int | None] | None = None,
@@ -211,7 +233,7 @@ class BatchedCoCarryEnv:
         self._ended[:] = False
         self._broken = None
         self._was_reset = True
-        return self._obs.copy(), ({"infos": infos} if self.return_infos else {})
+        return self._obs.copy(), ({"infos": self._infos_out(infos)} if self.return_infos else {})
 
     def _per_copy(self, value: Any, name: str, one: type) -> list[Any]:
         if value is None:
@@ -236,20 +258,32 @@ class BatchedCoCarryEnv:
         self._options[i] = options
         self._obs[i] = env.observation_rows
         self._clip_counts[i] = 0
+        if self._info is not None:  # the compiled step counts on from the reset's infos
+            self._info.write_dicts(i, [infos[a] for a in self.agents])
         if self.bookkeeping == "compiled":
             # A reset option may bring what the compiled bookkeeping does not model.
             m = env.mocap.config
             if m.yaw_rate_noise_std > 0 or m.dropout_rate > 0 or m.freeze_rate > 0:
                 raise ConfigError("reset option mocap: the batched env's compiled bookkeeping runs the "
                                   "fault-free motion capture without yaw-rate noise (build the batch with "
-                                  "such an EnvConfig.mocap, or infos=True, for the Python one)")
+                                  "such an EnvConfig.mocap for the Python one)")
             if not env.wrist_faults.is_ideal:
                 raise ConfigError("reset option wrist_noise_std: the batched env's compiled bookkeeping "
                                   "runs the noise-free wrist sensor")
-            env.inner_loop.set_book(_book(env))
+            env.inner_loop.set_book(_book(env, self._info_rows[i] if self._info is not None else None))
         self._times[i] = env.time
         self._running[i] = True
         return [infos[a] for a in self.agents] if self.return_infos else None
+
+    def _infos_out(self, infos: list[list[dict] | None]) -> list[list[dict] | None] | dict[str, np.ndarray]:
+        """A step's infos in the batch's form: the per-copy dict lists, or the arrays (the copies
+        whose dicts are given written into them first)."""
+        if self.info_form == "dicts":
+            return list(infos)
+        for i, copy_infos in enumerate(infos):
+            if copy_infos is not None:
+                self._info.write_dicts(i, copy_infos)
+        return self._info.snapshot()
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray
@@ -337,11 +371,11 @@ class BatchedCoCarryEnv:
             extra["final_obs"] = self._obs.copy()
             extra["final_mask"] = done
             if self.return_infos:
-                extra["final_info"] = list(infos)
+                extra["final_info"] = self._infos_out(infos)
             for i in np.flatnonzero(done):
                 infos[i] = self._reset_copy(int(i), None, self._options[i])
         if self.return_infos:
-            extra["infos"] = infos
+            extra["infos"] = self._infos_out(infos)
         return self._obs.copy(), rewards, terms, truncs, extra
 
     def _end_failed(self, i: int, exc: BaseException) -> str:
@@ -368,9 +402,10 @@ class BatchedCoCarryEnv:
         """:meth:`step` with the bookkeeping in C++: ticks, sensing and bookkeeping of every
         copy in one threaded dispatch (:meth:`BatchRunner.step`)."""
         n = self.n_envs
+        infos: list[list[dict] | None] = [None] * n
         if self.autoreset_mode == "next_step" and self._ended.any():
             for i in np.flatnonzero(self._ended):
-                self._reset_copy(int(i), None, self._options[i])
+                infos[i] = self._reset_copy(int(i), None, self._options[i])
         if self.autoreset_mode == "disabled" and not self._running.all():
             raise ActionError(f"copies {np.flatnonzero(~self._running).tolist()} have ended; call reset()")
         active = self._running & ~self._ended
@@ -395,16 +430,40 @@ class BatchedCoCarryEnv:
         extra: dict[str, Any] = {
             "termination_reason": reasons, "actions_clipped": self._clip_counts.copy(),
             "reward_parts": {k: parts[:, j].copy() for j, k in enumerate(self._part_keys)}}
+        if self.return_infos:
+            self._compiled_infos(active, errors, codes, reasons, extra["reward_parts"], infos)
         if done.any():
             self._running &= ~done
             if self.autoreset_mode == "same_step":
                 extra["final_obs"] = self._obs.copy()
                 extra["final_mask"] = done
+                if self.return_infos:
+                    extra["final_info"] = self._infos_out(infos)
                 for i in np.flatnonzero(done):
-                    self._reset_copy(int(i), None, self._options[i])
+                    infos[i] = self._reset_copy(int(i), None, self._options[i])
+        if self.return_infos:
+            extra["infos"] = self._infos_out(infos) if self.info_form == "dicts" or done.any() else \
+                self._info.snapshot()
         if self.autoreset_mode == "next_step":
             self._ended = done
         return self._obs.copy(), rewards.copy(), terms, truncs, extra
+
+    def _compiled_infos(self, active: np.ndarray, errors: dict, codes: np.ndarray, reasons: list,
+                        parts: dict[str, np.ndarray], infos: list) -> None:
+        """After a compiled step: the infos' parts the step does not write (contacts, distances,
+        the path's label, the clip counts; :meth:`StepInfos.measure_compiled`) and, in the dict
+        form, each stepped copy's dicts into ``infos``."""
+        arrays = self._info.arrays
+        arrays["actions_clipped"][:] = self._clip_counts
+        for i in np.flatnonzero(active):
+            if i in errors:
+                continue
+            env = self.envs[i]
+            env.info_builder.measure_compiled(self._info_rows[i], float(self._times[i]), sensed=codes[i] != 3)
+            if self.info_form == "dicts":
+                extra = {k: v[i] for k, v in parts.items()}
+                extra["termination_reason"] = reasons[i]
+                infos[i] = self._info.dicts(int(i), env.human.path.label_names, extra)
 
     def _check_actions(self, actions: Any) -> np.ndarray:
         shape = (self.n_envs, self.n_agents, 3)

@@ -101,6 +101,34 @@ class StepInfos:
         info.update(extra)
         return info
 
+    # ------------------------------------------------------------------ the compiled mirror
+    def compiled_book(self, rows: dict[str, np.ndarray], dt: float) -> dict[str, Any]:
+        """What the compiled bookkeeping (``book_safety.hpp``'s InfoBook) needs to write this
+        env's infos into ``rows`` (one copy's rows of :class:`cocarry_env.envs.info_arrays.InfoArrays`,
+        filled with this reset's infos): Eq. 1's coefficients at the policy step ``dt`` [s] and
+        states, the limit tables, the bases' qpos addresses, the torque-clip counters, and the
+        wrist sensors' saturated samples so far."""
+        ab = [f.coefficients(dt) for f in self.admittance]
+        return {**rows, **self.limits.compiled_book(),
+                "adm_a": [x for a, _ in ab for x in a], "adm_b": [x for _, b in ab for x in b],
+                "adm_deadband": [x for f in self.admittance for x in f.config.deadband],
+                "adm_v": [x for f in self.admittance for x in f.v_adm.tolist()],
+                "base_qpos": [int(q) for io in self.robots for q in io.qpos_idx[:3]],
+                "ctrl_saturated": self.buffers.ctrl_saturated}
+
+    def measure_compiled(self, rows: dict[str, np.ndarray], time: float, sensed: bool) -> None:
+        """After a compiled step (which wrote the rest of ``rows``): what reads MuJoCo's contact
+        list and distances or the human's path, as :meth:`agent_info` does (the contacts only
+        where the step was ``sensed``, as ``CoCarryEnv.judge_step`` counts them)."""
+        if sensed:
+            counts = self.contacts.count(self.data)
+            rows["collisions"][:] = counts
+            rows["object_on_floor"][:] = counts[_FLOOR_PAIR] > 0
+        rows["label_index"][:] = self.human.path.label(time)
+        if self._obstacle_geoms:
+            for i in range(len(self.robots)):
+                rows["obstacle_clearance"][i] = self.obstacle_clearance(i)
+
     def obstacle_clearance(self, i: int) -> float:
         """Robot ``i``'s base to the nearest obstacle [m] (negative: penetrating); ``CLEARANCE_CAP``
         when none is that close, or the scene has no obstacle."""

@@ -230,6 +230,11 @@ class CoCarryEnv(ParallelEnv):
         return self._buffers
 
     @property
+    def info_builder(self) -> StepInfos:
+        """What builds this env's step infos (:class:`cocarry_env.envs.infos.StepInfos`)."""
+        return self._infos
+
+    @property
     def inner_loop(self) -> InnerLoop:
         """The inner loop running this env's physics ticks (see :mod:`cocarry_env.loop.reference`)."""
         return self._loop

@@ -300,6 +300,8 @@ struct Yaw {
 };
 
 
+#include "book_safety.hpp"
+
 // The batched env's per-step bookkeeping in C++ (cocarry_env/envs/batched.py's compiled path):
 // the task's rules of cocarry_env/task/rules.py (TaskRules) for the configurations it takes,
 // mirrored function by function under the same names, in CoCarryEnv.step's order:
@@ -310,7 +312,9 @@ struct Yaw {
 //   object_dropped     <- TaskRules.object_dropped
 //   episode_end        <- TaskRules.episode_end (as a code: 0 running, 1 truncated, 2, 3)
 //   reward_parts       <- TaskRules.reward_parts
-// and the sensing models they read: a fault-free motion capture (sensing/mocap.py: sampling on
+// with, after the drop test, the human safety monitor and its protective stop (code 4; v_d held
+// at zero: CoCarryEnv.judge_step) and, with infos on, the step infos (book_safety.hpp's
+// SafetyBook and InfoBook), and the sensing models they read: a fault-free motion capture (sensing/mocap.py: sampling on
 // the grid t0 + k / rate, the Ornstein-Uhlenbeck velocity noise from normal draws Python takes
 // from the copy's own noise stream at the reset, the latency's ring buffer) and the ideal wrist
 // sensor (sensing/wrist.py: the clip to its range). Python fills it at every reset (set_book,
@@ -341,6 +345,8 @@ struct Book {
   Buffer qacc, xpos, v_d_prev;
   int obj_body = 0;
   py::array_t<long long> obs_clipped;
+  SafetyBook safety;  // book_safety.hpp
+  InfoBook infos;
 };
 
 class FastLoop {
@@ -794,6 +800,8 @@ class FastLoop {
     k.obs_clipped = b["obs_clipped"].cast<py::array_t<long long>>();
     if (k.obs_clipped.size() != static_cast<py::ssize_t>(robots_.size()))
       throw std::invalid_argument("set_book: one clip count per robot");
+    if (b.contains("safety")) k.safety.set(b["safety"].cast<py::dict>(), f_regions_total_.size);
+    if (b.contains("infos")) k.infos.set(b["infos"].cast<py::dict>(), n_robots(), f_regions_.size);
     k.on = true;
     book_ = std::move(k);
   }
@@ -801,7 +809,8 @@ class FastLoop {
   // One policy step of the batched env, with the GIL released (BatchStepper.step): the
   // actions (n_robots, 3) into v_d, the ticks, then the bookkeeping (struct Book) into obs
   // (n_robots, obs_dim), reward (n_robots,), parts (3, n_robots: alignment, force,
-  // smoothness) and code (0 running, 1 truncated, 2 dropped, 3 diverged). Returns the time.
+  // smoothness) and code (0 running, 1 truncated, 2 dropped, 3 diverged, 4 protective stop).
+  // Returns the time.
   // The order is CoCarryEnv.step's: each call below mirrors the cocarry_env.task.rules
   // function (or the sensing model) of the same name.
   double book_step(int n, double t, bool twist_mode, const double* action, double* times, double* vh,
@@ -822,10 +831,12 @@ class FastLoop {
         const Robot& r = robots_[i];
         double* o = obs + static_cast<py::ssize_t>(r.row) * b.obs_dim;
         double* f = &f_ee_[3 * r.row];
+        bool clipped = false;
         for (int a = 0; a < 3; ++a) {  // the ideal wrist sensor (WristSensor.measure): its range
-          if (f[a] > b.saturation[a]) f[a] = b.saturation[a];
-          else if (f[a] < -b.saturation[a]) f[a] = -b.saturation[a];
+          if (f[a] > b.saturation[a]) f[a] = b.saturation[a], clipped = true;
+          else if (f[a] < -b.saturation[a]) f[a] = -b.saturation[a], clipped = true;
         }
+        if (clipped && b.infos.on) ++b.infos.wrist_saturated[r.row];
         observation_row(o, f, r.row, r.terms.p.data(), r.terms.twist.data());
       }
       clip_observations(obs);
@@ -833,8 +844,18 @@ class FastLoop {
       plan_at(t, plan, plan_v);
       dropped = object_dropped(b.xpos[3 * b.obj_body + 2], plan[2]);
     }
-    *code = episode_end(is_diverged ? 3 : dropped ? 2 : 0, t);
+    // CoCarryEnv.judge_step: the safety monitor after the drop test; its stop holds the robots.
+    const bool stopped = !is_diverged && !dropped && b.safety.on && b.safety.update(t, f_regions_total_.data);
+    if (stopped) {
+      for (py::ssize_t i = 0; i < v_d_.size; ++i) v_d_[i] = 0.0;
+      for (py::ssize_t i = 0; omega_d_.data && i < omega_d_.size; ++i) omega_d_[i] = 0.0;
+    }
+    *code = episode_end(is_diverged ? 3 : dropped ? 2 : stopped ? 4 : 0, t);
     reward_parts(obs, is_diverged, reward, parts);
+    if (b.infos.on)
+      b.infos.write(t, !is_diverged, robots_, f_ee_.data, f_human_.data, f_regions_.data, f_regions_total_.data,
+                    f_regions_.size, p_h_.data, v_h_.data, qpos_.data, actuator_force_.data,
+                    b.obs_clipped.data(), b.safety);
     return t;
   }
 
@@ -1680,12 +1701,7 @@ class BuiltinPolicies {
 
  private:
   void step(PolicySlot& p, const double* f, const double* v_h, double age, double* v_d) const {
-    // Eq. 1: v <- a v + b f per axis (with the deadband: b sign(f) max(|f| - db, 0)).
-    for (int k = 0; k < 3; ++k) {
-      const double w = p.use_deadband ? std::copysign(std::max(std::fabs(f[k]) - p.deadband[k], 0.0), f[k]) * p.b[k]
-                                      : p.b[k] * f[k];
-      p.v[k] = p.v[k] * p.a[k] + w;
-    }
+    admittance_step(p.a, p.b, p.deadband, p.use_deadband, f, p.v);  // Eq. 1
     if (!p.aci) {
       for (int k = 0; k < 3; ++k) v_d[k] = p.v[k];
       return;

@@ -315,6 +315,16 @@ class HumanSafetyMonitor:
         """True if any violation occurred since reset."""
         return bool(self.events)
 
+    def compiled_book(self, on: bool) -> dict[str, object]:
+        """The monitor's constants for the batched env's compiled bookkeeping (``_fast_loop.cpp``'s
+        Book, ``book_safety.hpp``'s SafetyBook, which runs :meth:`update` on the regions' total
+        forces after each step's drop test; ``on``: update at every step). Its state starts
+        as :meth:`reset` leaves it."""
+        return {"on": bool(on), "protective_stop": self.protective_stop,
+                "transient_duration": self.limits.transient_duration,
+                "tol": 1e-9 * max(1.0, self.limits.transient_duration),
+                "quasi_static": self._qs.tolist(), "transient": self._tr.tolist()}
+
     # ------------------------------------------------------------------ update
     def _read(self, forces: Mapping[str, object] | np.ndarray | Sequence[float]) -> np.ndarray:
         f = self._force
@@ -383,7 +393,7 @@ class HumanSafetyMonitor:
         f = self._read(forces_by_region)
         dt = 0.0 if self._t is None else t - self._t
         self._t = t
-        tol = 1e-9 * max(1.0, self.limits.transient_duration)
+        tol = 1e-9 * max(1.0, self.limits.transient_duration)  # compiled_book hands over the same
         regions: dict[str, RegionStatus] = {}
         new_events: list[ViolationEvent] = []
         any_violation = False

@@ -46,6 +46,19 @@ class LimitCounter:
         self.counts[:] = 0
         self._sat_seen[:] = 0
 
+    def compiled_book(self) -> dict[str, list]:
+        """The tables :meth:`count` checks against, per robot (the batched env's compiled
+        bookkeeping, ``book_safety.hpp``'s InfoBook.count_limits, counts the same): joint
+        bounds ``q_lo``, ``q_hi`` [rad or m], speed bounds ``v_hi``, the force-limited
+        actuators ``act`` and their bounds ``f_hi`` [N or N m], the Cartesian speed limit [m/s],
+        and the torque-clip counts already seen ``sat_seen``."""
+        def per_robot(values: np.ndarray, robot: np.ndarray) -> list:
+            return [values[robot == i].tolist() for i in range(len(self.robots))]
+        return {"q_lo": per_robot(self._q_lo, self._joint_robot), "q_hi": per_robot(self._q_hi, self._joint_robot),
+                "v_hi": per_robot(self._v_hi, self._joint_robot), "act": per_robot(self._act, self._act_robot),
+                "f_hi": per_robot(self._f_hi, self._act_robot), "ee_speed_limit": EE_SPEED_LIMIT,
+                "sat_seen": self._sat_seen.tolist()}
+
     def count(self, data: mujoco.MjData, ctrl_saturated: np.ndarray) -> None:
         """Count this policy step's limits (``ctrl_saturated``: MOCA's torque-clip ticks so far
         this episode, per robot; the robots' ``io.state`` read at this step)."""
