@@ -11,10 +11,12 @@
   (:class:`~training.vec_env.SharedPolicyVecEnv`), same copies, same settings.
 * Memory per copy: the RSS growth of building and running ``n`` copies, over ``n``, in a fresh
   process.
+* The cost of infos (issue 25): the batched step of 8 straps copies with infos as arrays and
+  as per-agent dicts, over the same step without infos.
 
 Targets (issue 17): a batched tick <= 1.5x a raw mj_step per core; at policy 1 kHz within
 1.3x of the 100 Hz tick; 2 threads >= 1.85x one; PPO >= 5,000 robot steps/s on 2 cores;
-<= 20 MB per copy.
+<= 20 MB per copy; infos (the array form) <= 1.1x the step without (issue 25).
 """
 
 from __future__ import annotations
@@ -98,6 +100,31 @@ def _timed(acc: dict[str, float], fn):
             acc["t"] += time.perf_counter() - t0
 
     return wrapper
+
+
+def infos_cost(scenario: str, n_envs: int, threads: int, steps: int) -> dict:
+    """Wall time of a batched step with infos, as arrays and as dicts, over one without: three
+    batches (zero actions) stepped in turn, one step each, so the machine's load drifts alike
+    for all three."""
+    from cocarry_env.envs.batched import BatchedCoCarryEnv
+
+    forms = (False, "arrays", True)
+    batches = [BatchedCoCarryEnv(scenario, n_envs, num_threads=threads, team=TEAM, infos=f) for f in forms]
+    a = np.zeros((n_envs, batches[0].n_agents, 3))
+    spent = [0.0] * len(forms)
+    for b in batches:
+        b.reset(seed=0)
+        for _ in range(5):
+            b.step(a)
+    for _ in range(steps):
+        for k, b in enumerate(batches):
+            t0 = time.perf_counter()
+            b.step(a)
+            spent[k] += time.perf_counter() - t0
+    for b in batches:
+        b.close()
+    return {"arrays_over_none": spent[1] / spent[0], "dicts_over_none": spent[2] / spent[0],
+            "none_copy_steps_per_s": n_envs * steps / spent[0]}
 
 
 def single_ticks(scenario: str, policy_hz: float, seconds: float) -> dict:
@@ -190,6 +217,7 @@ def measure(repeats: int = 3, seconds: float = 5.0, n_envs: int = 4, ppo_timeste
             for threads in (1, 2):
                 runs.setdefault(f"batched_{hz:g}hz_{threads}t", []).append(
                     batched_ticks("straps", n_envs, threads, hz, secs))
+        runs.setdefault("infos_8_copies_1t", []).append(infos_cost("straps", 8, 1, int(seconds * 20)))
     out: dict = {"n_envs": n_envs, "seconds_simulated_per_copy": seconds, "runs": {}}
     for key, values in runs.items():
         out["runs"][key] = {k: _stats([v[k] for v in values]) for k in values[0]}
@@ -211,6 +239,8 @@ def measure(repeats: int = 3, seconds: float = 5.0, n_envs: int = 4, ppo_timeste
     else:  # said, not a NaN that reads like a failed measurement
         out["ppo_robot_steps_per_s"] = None
     out["memory_per_copy_mb"] = memory_per_copy("straps")
+    infos = out["runs"].pop("infos_8_copies_1t")
+    out["infos_over_none"] = {"arrays": infos["arrays_over_none"], "dicts": infos["dicts_over_none"]}
     tick = out["runs"]["batched_100hz_1t"]["tick_over_mj_step"]["median"]
     mem = out["memory_per_copy_mb"]
     out["targets"] = {
@@ -221,6 +251,8 @@ def measure(repeats: int = 3, seconds: float = 5.0, n_envs: int = 4, ppo_timeste
                                  "met": out["threads_2_over_1"]["median"] >= 1.85},
         "ppo_ge_5000_robot_steps_per_s": _ppo_target(out["ppo_robot_steps_per_s"]),
         "memory_le_20mb_per_copy": {"value": mem, "met": mem <= 20},
+        "infos_arrays_le_1.1x": {"value": infos["arrays_over_none"]["median"],
+                                 "met": infos["arrays_over_none"]["median"] <= 1.1},
     }
     return out
 
@@ -257,6 +289,8 @@ def print_report(out: dict) -> None:
         for kind, r in out["ppo_robot_steps_per_s"].items():
             print(f"PPO, shared residual, {kind:9s} {r['median']:7.0f} robot steps/s")
     print(f"memory per copy               {out['memory_per_copy_mb']:.1f} MB")
+    print(f"infos / none (8 copies)       arrays {out['infos_over_none']['arrays']['median']:.2f}x, "
+          f"dicts {out['infos_over_none']['dicts']['median']:.2f}x")
     print("targets:")
     for k, v in out["targets"].items():
         if v["met"] is None:

@@ -28,7 +28,8 @@ def test_speed_benchmark_reports_every_target(tmp_path):
         batched = doc["batched"]
         assert set(batched["targets"]) == {
             "batched_tick_le_1.5x_mj_step", "policy_1khz_within_1.3x", "two_threads_ge_1.85x",
-            "ppo_ge_5000_robot_steps_per_s", "memory_le_20mb_per_copy"}
+            "ppo_ge_5000_robot_steps_per_s", "memory_le_20mb_per_copy", "infos_arrays_le_1.1x"}
+        assert all(batched["infos_over_none"][form]["median"] > 0 for form in ("arrays", "dicts"))
         kinds = (("single", ""), ("batched", "_1t"), ("batched", "_2t"))
         assert set(batched["runs"]) == {f"{env}_{hz}hz{t}" for hz in (100, 1000) for env, t in kinds}
         assert all(r["tick_over_mj_step"]["median"] > 0 for r in batched["runs"].values())

@@ -55,6 +55,8 @@ class InfoArrays:
                     "base_pose": (3,), "f_human_regions": (r,), "f_human_regions_total": (r,),
                     "safety_peaks": (r,), "limit_violations": (len(LIMIT_KINDS),), "collisions": (len(PAIRS),)}
         shape = (n_envs, n_agents)
+        # The keys whose dicts are named entries: the names, in the arrays' last axis order.
+        self._named = {"limit_violations": LIMIT_KINDS, "collisions": PAIRS, "safety_peaks": self.region_names}
         #: key -> (n_envs, n_agents, ...) array, written in place at every step.
         self.arrays: dict[str, np.ndarray] = {
             **{k: np.zeros(shape + trailing.get(k, ())) for k in _FLOATS},
@@ -81,23 +83,18 @@ class InfoArrays:
     def dicts(self, i: int, label_names: tuple[str, ...], extra: dict[str, Any]) -> list[dict[str, Any]]:
         """Copy ``i``'s per-agent dicts, the keys and types :meth:`StepInfos.agent_info` gives,
         with ``extra`` (its values: one per agent (n_agents,) arrays, or one for all) added."""
-        out = []
-        for j in range(self.arrays["time"].shape[1]):
-            info: dict[str, Any] = {}
-            for key, a in self.arrays.items():
-                v = a[i, j]
-                if key == "limit_violations":
-                    info[key] = dict(zip(LIMIT_KINDS, v.tolist(), strict=True))
-                elif key == "collisions":
-                    info[key] = dict(zip(PAIRS, v.tolist(), strict=True))
-                elif key == "safety_peaks":
-                    info[key] = dict(zip(self.region_names, v.tolist(), strict=True))
-                elif v.ndim:
-                    info[key] = v.copy()
-                else:
-                    info[key] = v.item()
-            info["label"] = label_names[info["label_index"]]
-            for key, value in extra.items():
-                info[key] = value[j].item() if isinstance(value, np.ndarray) else value
-            out.append(info)
-        return out
+        n = self.arrays["time"].shape[1]
+        columns: dict[str, list] = {}  # key -> one value per agent, one numpy call per key
+        for key, a in self.arrays.items():
+            v = a[i]
+            names = self._named.get(key)
+            if names is not None:
+                columns[key] = [dict(zip(names, row, strict=True)) for row in v.tolist()]
+            elif v.ndim > 1:
+                columns[key] = list(v.copy())  # each agent's own row of a fresh copy
+            else:
+                columns[key] = v.tolist()
+        columns["label"] = [label_names[k] for k in columns["label_index"]]
+        for key, value in extra.items():
+            columns[key] = value.tolist() if isinstance(value, np.ndarray) else [value] * n
+        return [{key: col[j] for key, col in columns.items()} for j in range(n)]
