@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from test_vector import COMPILED, _actions, _stack
 
-from cocarry_env.config.env import RewardConfig
+from cocarry_env.config.env import ControlConfig, RewardConfig
 from cocarry_env.envs.batched import BatchedCoCarryEnv
 from cocarry_env.envs.parallel import CoCarryEnv
 from cocarry_env.errors import ConfigError
@@ -20,6 +20,7 @@ from cocarry_env.sensing.safety import SafetyLimits
 from cocarry_env.world.contacts import PAIRS
 from cocarry_env.world.obstacles import Pillar
 from cocarry_env.world.scene import build_scene
+from controllers.admittance import AdmittanceConfig
 
 pytestmark = pytest.mark.skipif(not fast_loop.available(),
                                 reason=f"compiled loop not built: {fast_loop.IMPORT_ERROR}")
@@ -122,13 +123,17 @@ def test_a_protective_stop_fires_in_the_compiled_bookkeeping_as_in_the_single_en
     assert "protective_stop" in seen and most["safety_events"] >= 1
 
 
-def test_the_monitor_runs_without_the_stop_when_infos_are_on():
+@pytest.mark.parametrize(("team", "over"), [
+    (("moca",), {}),
+    (("moca", "kairos"), {"hardware": "real"}),  # the command path and the wrist filter in every copy
+    (("kairos",), {"controllers": (("kairos", ControlConfig(admittance=AdmittanceConfig(deadband=3.0))),)}),
+])
+def test_the_monitor_runs_without_the_stop_when_infos_are_on(team, over):
     """protective_stop off: the peaks and events are reported, no episode stops."""
-    over = {**COMPILED, "safety_limits": LOW}
-    batch, twin, singles = _pair(build_config("straps", ("moca",), **over), 1)
-    seen, _ = _run(batch, singles, [5], 40, twin=twin)
-    assert "protective_stop" not in seen
-    assert batch.step(np.zeros((1, 1, 3)))[4]["infos"][0][0]["safety_events"] >= 1
+    over = {**COMPILED, "safety_limits": LOW, **over}
+    batch, twin, singles = _pair(build_config("straps", team, **over), 1)
+    seen, most = _run(batch, singles, [5], 40, twin=twin)
+    assert "protective_stop" not in seen and most["safety_events"] >= 1
 
 
 def test_obstacle_clearance_contacts_and_limits_match_the_single_env():

@@ -208,7 +208,8 @@ class BatchedCoCarryEnv:
         self._parts = np.zeros((self.n_envs, 3, self.n_agents))
         self._codes = np.zeros(self.n_envs, dtype=np.int32)
         self._part_keys = first.task.reward_terms
-        self._info = InfoArrays(self.n_envs, self.n_agents, first.human.region_names) if self.return_infos else None
+        self._info = (InfoArrays(self.n_envs, self.n_agents, first.human.region_names) if self.return_infos
+                      else None)
         self._info_rows = [] if self._info is None else [self._info.rows(i) for i in range(self.n_envs)]
 
     # ------------------------------------------------------------------ reset
@@ -456,10 +457,10 @@ class BatchedCoCarryEnv:
         arrays = self._info.arrays
         arrays["actions_clipped"][:] = self._clip_counts
         for i in np.flatnonzero(active):
-            if i in errors:
-                continue
             env = self.envs[i]
-            env.info_builder.measure_compiled(self._info_rows[i], float(self._times[i]), sensed=codes[i] != 3)
+            if i not in errors:  # a copy whose ticks raised reports what its rows last held
+                env.info_builder.measure_compiled(self._info_rows[i], float(self._times[i]),
+                                                  sensed=codes[i] != 3)
             if self.info_form == "dicts":
                 extra = {k: v[i] for k, v in parts.items()}
                 extra["termination_reason"] = reasons[i]

@@ -53,10 +53,12 @@ class InfoArrays:
         r = len(self.region_names)
         trailing = {"v_adm": (3,), "f_ee": (3,), "f_human": (3,), "p_ee": (3,), "p_h": (3,), "v_h_true": (3,),
                     "base_pose": (3,), "f_human_regions": (r,), "f_human_regions_total": (r,),
-                    "safety_peaks": (r,), "limit_violations": (len(LIMIT_KINDS),), "collisions": (len(PAIRS),)}
+                    "safety_peaks": (r,), "limit_violations": (len(LIMIT_KINDS),),
+                    "collisions": (len(PAIRS),)}
         shape = (n_envs, n_agents)
         # The keys whose dicts are named entries: the names, in the arrays' last axis order.
-        self._named = {"limit_violations": LIMIT_KINDS, "collisions": PAIRS, "safety_peaks": self.region_names}
+        self._named = {"limit_violations": LIMIT_KINDS, "collisions": PAIRS,
+                       "safety_peaks": self.region_names}
         #: key -> (n_envs, n_agents, ...) array, written in place at every step.
         self.arrays: dict[str, np.ndarray] = {
             **{k: np.zeros(shape + trailing.get(k, ())) for k in _FLOATS},

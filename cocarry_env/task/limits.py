@@ -54,9 +54,10 @@ class LimitCounter:
         and the torque-clip counts already seen ``sat_seen``."""
         def per_robot(values: np.ndarray, robot: np.ndarray) -> list:
             return [values[robot == i].tolist() for i in range(len(self.robots))]
-        return {"q_lo": per_robot(self._q_lo, self._joint_robot), "q_hi": per_robot(self._q_hi, self._joint_robot),
-                "v_hi": per_robot(self._v_hi, self._joint_robot), "act": per_robot(self._act, self._act_robot),
-                "f_hi": per_robot(self._f_hi, self._act_robot), "ee_speed_limit": EE_SPEED_LIMIT,
+        joints, acts = self._joint_robot, self._act_robot
+        return {"q_lo": per_robot(self._q_lo, joints), "q_hi": per_robot(self._q_hi, joints),
+                "v_hi": per_robot(self._v_hi, joints), "act": per_robot(self._act, acts),
+                "f_hi": per_robot(self._f_hi, acts), "ee_speed_limit": EE_SPEED_LIMIT,
                 "sat_seen": self._sat_seen.tolist()}
 
     def count(self, data: mujoco.MjData, ctrl_saturated: np.ndarray) -> None:
