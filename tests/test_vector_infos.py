@@ -17,6 +17,7 @@ from cocarry_env.errors import ConfigError
 from cocarry_env.loop import compiled as fast_loop
 from cocarry_env.scenarios import build_config
 from cocarry_env.sensing.safety import SafetyLimits
+from cocarry_env.sensing.wrist import WristSensorConfig
 from cocarry_env.world.contacts import PAIRS
 from cocarry_env.world.obstacles import Pillar
 from cocarry_env.world.scene import build_scene
@@ -162,3 +163,24 @@ def test_infos_and_the_stop_no_longer_send_the_batch_to_python():
 def test_an_unknown_info_form_is_refused():
     with pytest.raises(ConfigError, match="infos must be False, True, 'dicts' or 'arrays'"):
         BatchedCoCarryEnv("straps", 1, team="moca", infos="lists", **COMPILED)
+
+
+def test_the_array_form_on_the_python_bookkeeping_holds_its_dicts():
+    """A batch the compiled bookkeeping cannot take (the wrist sensor's noise) gives the same
+    arrays, made from the copies' own dicts."""
+    over = {**COMPILED, "wrist_sensor": WristSensorConfig(noise_std=0.5), "max_cycles": 6}
+    batches = [BatchedCoCarryEnv("straps", 2, num_threads=1, team="moca", autoreset_mode="same_step",
+                                 infos=form, **over) for form in (True, "arrays")]
+    assert [b.bookkeeping for b in batches] == ["python", "python"]
+    extras = [b.reset(seed=7)[1] for b in batches]
+    a = np.full((2, 1, 3), 0.05)
+    finals = 0
+    for step in range(8):  # through the truncation and its same-step autoreset
+        for form in ("infos", "final_info"):
+            if form in extras[0]:
+                finals += form == "final_info"
+                for k in range(2):
+                    _assert_rows(extras[1][form], k, {"moca_0": extras[0][form][k][0]}, ("moca_0",),
+                                 f"{form} {step}")
+        extras = [b.step(a)[4] for b in batches]
+    assert finals == 1
