@@ -852,10 +852,11 @@ class FastLoop {
     }
     *code = episode_end(is_diverged ? 3 : dropped ? 2 : stopped ? 4 : 0, t);
     reward_parts(obs, is_diverged, reward, parts);
-    if (b.infos.on)
+    if (b.infos.on)  // the wrist counts: the ideal sensor's saturated samples, no spikes, no drift
       b.infos.write(t, !is_diverged, robots_, f_ee_.data, f_human_.data, f_regions_.data, f_regions_total_.data,
                     f_regions_.size, p_h_.data, v_h_.data, qpos_.data, actuator_force_.data,
-                    b.obs_clipped.data(), b.safety);
+                    b.obs_clipped.data(), b.safety,
+                    [&](int row) { return WristCounts{b.infos.wrist_saturated[row], 0, 0.0}; });
     return t;
   }
 
@@ -1701,7 +1702,12 @@ class BuiltinPolicies {
 
  private:
   void step(PolicySlot& p, const double* f, const double* v_h, double age, double* v_d) const {
-    admittance_step(p.a, p.b, p.deadband, p.use_deadband, f, p.v);  // Eq. 1
+    // Eq. 1: v <- a v + b f per axis (with the deadband: b sign(f) max(|f| - db, 0)).
+    for (int k = 0; k < 3; ++k) {
+      const double w = p.use_deadband ? std::copysign(std::max(std::fabs(f[k]) - p.deadband[k], 0.0), f[k]) * p.b[k]
+                                      : p.b[k] * f[k];
+      p.v[k] = p.v[k] * p.a[k] + w;
+    }
     if (!p.aci) {
       for (int k = 0; k < 3; ++k) v_d[k] = p.v[k];
       return;

@@ -105,7 +105,7 @@ struct SafetyBook {
 };
 
 // Eq. 1 per axis, v <- a v + b f (with the deadband: b sign(f) max(|f| - db, 0)), as
-// AdmittanceFilter.update; BuiltinPolicies' slots run the same function.
+// AdmittanceFilter.update (and BuiltinPolicies' slots, the same operations).
 inline void admittance_step(const double* a, const double* b, const double* deadband, bool use_deadband,
                             const double* f, double* v) {
   for (int k = 0; k < 3; ++k) {
@@ -114,6 +114,12 @@ inline void admittance_step(const double* a, const double* b, const double* dead
     v[k] = v[k] * a[k] + w;
   }
 }
+
+// One robot's wrist sensor counts (WristSensor's saturated_samples, spikes, drift_magnitude).
+struct WristCounts {
+  long long saturated_samples = 0, spikes = 0;
+  double drift = 0.0;  // [N]
+};
 
 // One copy's step infos, written into its rows of the batched env's info arrays (views,
 // (n_robots, ...) each, agent order = robot row).
@@ -132,8 +138,8 @@ struct InfoBook {
   // The ideal wrist sensor's saturated samples per robot row (WristSensor.saturated_samples).
   std::vector<long long> wrist_saturated;
   // Destinations (the batched env's rows for this copy).
-  Buffer time, v_adm, f_ee, f_human, f_regions, p_ee, p_h, v_h, f_regions_total, base_pose, peaks;
-  IntView obs_clipped, torque_saturated, limits, events, saturated_samples;
+  Buffer time, v_adm, f_ee, f_human, f_regions, p_ee, p_h, v_h, f_regions_total, base_pose, peaks, drift;
+  IntView obs_clipped, torque_saturated, limits, events, saturated_samples, spikes;
   IntView ctrl_saturated;  // the source: the env's MOCA torque-clip tick counts (LoopBuffers.ctrl_saturated)
 
   void set(const py::dict& d, int n_rob, py::ssize_t n_regions) {
@@ -188,6 +194,8 @@ struct InfoBook {
     limits = IntView(d["limit_violations"], 4 * n_rob, "infos.limit_violations");
     events = IntView(d["safety_events"], n_rob, "infos.safety_events");
     saturated_samples = IntView(d["wrist_saturated_samples"], n_rob, "infos.wrist_saturated_samples");
+    spikes = IntView(d["wrist_spikes"], n_rob, "infos.wrist_spikes");
+    drift = Buffer(d["wrist_drift"], n_rob, "infos.wrist_drift");
     ctrl_saturated = IntView(d["ctrl_saturated"], n_rob, "infos.ctrl_saturated");
     for (int i = 0; i < n_rob; ++i) {  // counting on from the reset's infos (its rows)
       wrist_saturated[i] = saturated_samples[i];
@@ -216,11 +224,14 @@ struct InfoBook {
 
   // This step's infos: what StepInfos.agent_info reads, after the step's sensing (sensed:
   // false after a divergence, when the env's judge_step does not run and the robots' states,
-  // Eq. 1 and the limit counts stay as they were).
+  // Eq. 1 and the limit counts stay as they were); wrist(row) gives a robot's WristCounts
+  // (whichever wrist model the Book runs).
+  template <class Wrist>
   void write(double t, bool sensed, const std::vector<Robot>& robots, const double* f_ee_now,
              const double* f_human_now, const double* f_regions_now, const double* f_total_now,
              py::ssize_t n_regions, const double* p_h_now, const double* v_h_now, const double* qpos,
-             const double* actuator_force, const long long* obs_clips, const SafetyBook& safety) {
+             const double* actuator_force, const long long* obs_clips, const SafetyBook& safety,
+             const Wrist& wrist) {
     for (const Robot& r : robots) {
       const int i = r.row;
       if (sensed) {
@@ -246,7 +257,10 @@ struct InfoBook {
       obs_clipped[i] = obs_clips[i];
       torque_saturated[i] = ctrl_saturated[i];
       events[i] = safety.events;
-      saturated_samples[i] = wrist_saturated[i];
+      const WristCounts w = wrist(i);
+      saturated_samples[i] = w.saturated_samples;
+      spikes[i] = w.spikes;
+      drift[i] = w.drift;
     }
   }
 };
