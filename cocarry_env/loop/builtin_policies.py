@@ -63,10 +63,10 @@ class BuiltinPolicies:
                                        f"{', '.join(BUILTIN_POLICY_NAMES)}")
             # The constants from the Python classes themselves: one derivation.
             filt = AdmittanceFilter(admittance)
-            a, b = filt.coefficients(self.dt)
+            filt._coefficients(self.dt)
             cfg = aci if aci is not None else ACIConfig()
             n_window = ReferenceGenerator(cfg, dt=self.dt).n_samples if name == "aci" else 1
-            self._c.add(list(a), list(b), list(filt.config.deadband), name == "aci",
+            self._c.add(list(filt._a_f), list(filt._b_f), list(filt.config.deadband), name == "aci",
                         n_window, cfg.eps, cfg.rest_behaviour == "hold", cfg.rest_distance,
                         -1.0 if cfg.alpha_rate_limit is None else cfg.alpha_rate_limit, cfg.alpha_init,
                         -1.0 if cfg.vh_timeout is None else cfg.vh_timeout, cfg.vh_fade)
