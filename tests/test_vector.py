@@ -15,7 +15,9 @@ from cocarry_env.errors import ActionError, ConfigError, SimulationError
 from cocarry_env.loop import compiled as fast_loop
 from cocarry_env.paths.waypoints import Waypoint, WaypointPathConfig
 from cocarry_env.scenarios import build_config
+from cocarry_env.sensing.lidar import LaserConfig
 from cocarry_env.sensing.mocap import MocapConfig
+from cocarry_env.sensing.wrist import WristSensorConfig
 from cocarry_env.task.randomization import Randomisation
 from cocarry_env.world.scene import HumanConfig
 
@@ -108,9 +110,9 @@ def test_copies_run_the_single_envs_episodes(num_threads):
 
 @pytest.mark.parametrize("bookkeeping", ["python", "compiled"])
 def test_same_step_autoreset_keeps_the_final_observation(bookkeeping):
-    over = {**SHORT, "max_cycles": 5}
+    over = {**SHORT, "max_cycles": 5, "wrist_sensor": WristSensorConfig(noise_std=0.5)}
     batch = BatchedCoCarryEnv("straps", 2, num_threads=1, team="moca", autoreset_mode="same_step",
-                              infos=bookkeeping == "python", **over)
+                              infos=True, bookkeeping=bookkeeping, **over)
     assert batch.bookkeeping == bookkeeping
     single = make("straps", team="moca", **over)
     batch.reset(seed=4)
@@ -269,8 +271,8 @@ def test_without_infos_the_episodes_are_the_same(protective_stop):
             reasons = x0["termination_reason"]
             break
     assert reasons == (["protective_stop"] if protective_stop else [None])
-    # Without infos the monitor runs only where it can stop the episode.
-    assert bool(batches[1].envs[0].safety.events) == protective_stop
+    # Both in C++ (the monitor's state is the compiled bookkeeping's, not the copies' Python one).
+    assert [b.bookkeeping for b in batches] == ["compiled", "compiled"]
 
 
 # Noise-free sensing, no infos: the batch's bookkeeping runs in C++ (Book in _fast_loop.cpp).
@@ -322,13 +324,19 @@ def autoreset_against(batch, singles):
         np.testing.assert_allclose(obs[k], _stack(env.reset()[0], batch.agents), rtol=0, atol=1e-9)
 
 
-@pytest.mark.parametrize(("over", "infos", "reason"), [
-    ({}, True, "infos=True"),
-    ({"protective_stop": True}, False, "EnvConfig.protective_stop"),
+@pytest.mark.parametrize("over", [
+    {"mocap": MocapConfig(dropout_rate=1.0, yaw_rate_noise_std=0.1)},
+    {"wrist_sensor": WristSensorConfig(noise_std=0.5)},
+    {"protective_stop": True, "lidar": LaserConfig()},
 ])
-def test_what_the_compiled_bookkeeping_leaves_to_python(over, infos, reason):
+@pytest.mark.parametrize("infos", [False, True, "arrays"])
+def test_nothing_the_batch_takes_leaves_the_compiled_bookkeeping(over, infos):
+    """Every feature runs in C++ (issue 25); the Python bookkeeping is the reference, asked for."""
     batch = BatchedCoCarryEnv("straps", 1, num_threads=1, team="moca", infos=infos, **{**COMPILED, **over})
-    assert batch.bookkeeping == "python" and batch.bookkeeping_reason.startswith(reason)
+    assert (batch.bookkeeping, batch.bookkeeping_reason) == ("compiled", None)
+    reference = BatchedCoCarryEnv("straps", 1, num_threads=1, team="moca", infos=infos, bookkeeping="python",
+                                  **{**COMPILED, **over})
+    assert reference.bookkeeping == "python" and reference.bookkeeping_reason == "asked for"
 
 
 def test_a_failing_controller_in_one_copy_ends_the_whole_batch():

@@ -7,22 +7,26 @@ inner loop, so copy ``i`` reset with seed ``s`` runs the episode a ``CoCarryEnv`
 runs in C++ with the GIL released, over ``num_threads`` worker threads
 (:class:`cocarry_env.loop.compiled.BatchRunner`), in one of two ways (:attr:`BatchedCoCarryEnv.bookkeeping`):
 
-- ``"compiled"`` (wherever :func:`python_bookkeeping_reason` finds nothing against it: no infos,
-  a config without the protective stop): each copy's ticks, a kinematics-only sensing pass
-  and the env's per-step bookkeeping (the whole motion capture: sampling, velocity and yaw-rate
+- ``"compiled"`` (the default, and every configuration the batch takes: nothing falls back,
+  :func:`python_bookkeeping_reason`): each copy's ticks, a kinematics-only sensing pass and
+  the env's per-step bookkeeping (the whole motion capture: sampling, velocity and yaw-rate
   noise, dropouts and freezes, latency (``book_mocap.hpp``); the wrist sensor with its faults:
   bias drift, noise, spikes, saturation and its counts, the ``median3`` filter
   (``book_wrist.hpp``); each robot's laser scan with its noise and its points for the base
   avoidance (``book_lidar.hpp``); the randomness of all three drawn at each reset from the
   sensors' own streams; the observation rows with the angular extension's entries and the
   offsets turned with the torso's yaw joint on turning paths, the divergence check, the drop
-  test, the truncation, the reward and its parts) in one dispatch, ``_fast_loop.cpp``'s Book,
-  checked against the Python code it mirrors. The copies' Python sensor models, ``safety``
-  monitors, limit and contact counters, ``observation_rows`` and ``robots[i].state`` are then
-  not kept between resets (the wrist sensors' counts are the Book's:
-  :meth:`BatchedCoCarryEnv.wrist_state`; the scanners' ranges, origin, beams and schedule are
-  kept: the C++ scan writes them in place).
-- ``"python"``: the ticks, then the loop's sensing, in C++; then in Python, per copy, the
+  test, the human safety monitor and its protective stop, the truncation, the reward and its
+  parts, and with infos on the infos' arrays: Eq. 1 on each wrist, the limit counts, the
+  sensing buffers (``book_safety.hpp``)) in one dispatch, ``_fast_loop.cpp``'s Book, checked
+  against the Python code it mirrors; then, in Python, the infos' contacts, obstacle
+  clearances and path labels (:meth:`StepInfos.measure_compiled`). The copies' Python sensor
+  models, ``safety`` monitors, admittance filters, limit and contact counters,
+  ``observation_rows`` and ``robots[i].state`` are then not kept between resets (the wrist
+  sensors' counts are the Book's: :meth:`BatchedCoCarryEnv.wrist_state`; the scanners' ranges,
+  origin, beams and schedule are kept: the C++ scan writes them in place).
+- ``"python"`` (asked for with ``bookkeeping="python"``: the reference the compiled one is
+  tested against): the ticks, then the loop's sensing, in C++; then in Python, per copy, the
   bookkeeping :meth:`CoCarryEnv.step` runs (the same code, through the env's public step
   parts: ``take_actions``, ``finish_ticks``, ``judge_step``, ``reward_parts``, ``step_infos``).
 
@@ -33,10 +37,12 @@ Arrays: actions ``(n_envs, n_agents, 3)`` (the twist ``v_d`` [m/s], clipped to `
 counted as the env counts clips; with ``action_mode="twist_angular"`` ``(n_envs, n_agents, 6)``:
 ``[v_d, omega_d]``, ``omega_d`` [rad/s] clipped to ``OMEGA_D_LIMIT``), observations ``(n_envs,
 n_agents, obs_dim)`` float64, rewards ``(n_envs, n_agents)``, terminations and truncations
-``(n_envs,)`` (a copy's agents end together). Infos only when asked for (``infos=True``): one
-list per copy of the env's per-agent info dicts. Without them the copies skip what only the
-infos report (contact and limit counts, and the safety monitor unless ``protective_stop`` is
-on): the copies' ``safety`` monitors and counters are then not kept.
+``(n_envs,)`` (a copy's agents end together). Infos only when asked for: ``infos=True`` (or
+``"dicts"``), one list per copy of the env's per-agent info dicts (the same keys and values as
+:class:`CoCarryEnv`'s); ``infos="arrays"``, one ``(n_envs, n_agents, ...)`` array per key
+(:mod:`cocarry_env.envs.info_arrays`), the cheap form to leave on in training. Without infos
+the copies skip what only the infos report (contact and limit counts, Eq. 1 on the wrists,
+and the safety monitor unless ``protective_stop`` is on).
 
 Autoreset (Gymnasium 1.x's modes, :class:`gymnasium.vector.AutoresetMode`):
 
@@ -86,6 +92,7 @@ from gymnasium.vector.utils import batch_space
 
 from cocarry_env.config.env import EnvConfig
 from cocarry_env.envs.actions import BatchedLearnerActions, action_bounds
+from cocarry_env.envs.info_arrays import InfoArrays
 from cocarry_env.envs.parallel import CoCarryEnv
 from cocarry_env.errors import ActionError, ConfigError, SimulationError
 from cocarry_env.loop.compiled import BatchRunner
@@ -96,7 +103,9 @@ __all__ = ["AUTORESET_MODES", "BatchedCoCarryEnv", "SingleAgentVectorEnv", "pyth
 AUTORESET_MODES: tuple[str, ...] = ("next_step", "same_step", "disabled")
 
 
-_CODES = (None, None, "object_dropped", "physics_diverged")  # BatchRunner.step's codes
+_CODES = (None, None, "object_dropped", "physics_diverged", "protective_stop")  # BatchRunner.step's codes
+INFO_FORMS: tuple[object, ...] = (False, True, "dicts", "arrays")
+BOOKKEEPINGS: tuple[str, ...] = ("compiled", "python")
 # BatchedCoCarryEnv.wrist_state's entries (WristSensor's attributes): counts, then norms [N].
 _WRIST_COUNTS = ("samples", "saturated_samples", "saturated_axis_samples", "spikes")
 _WRIST_MAGNITUDES = ("drift_magnitude", "max_drift_magnitude")
@@ -105,18 +114,18 @@ _WRIST_MAGNITUDES = ("drift_magnitude", "max_drift_magnitude")
 def python_bookkeeping_reason(config: EnvConfig, infos: bool) -> str | None:
     """Why a batch of ``config`` keeps the per-step bookkeeping in Python (each copy's
     CoCarryEnv code, under the GIL), or None where the compiled one runs it (``_fast_loop.cpp``'s
-    Book: any motion capture (its noise draws and fault windows taken at each reset), either
-    twist action mode, the wrist sensor with every fault, turning paths, the laser scanners
-    (their noise drawn at each reset too), no protective stop, no infos)."""
-    reasons = [
-        (infos, "infos=True"),
-        (config.protective_stop, "EnvConfig.protective_stop"),
-    ]
+    Book: every configuration the batch takes today, with any motion capture, either twist
+    action mode, the wrist sensor with every fault, turning paths, the laser scanners, the
+    safety monitor and its protective stop, with or without infos). A feature added to the
+    env's Python step before its C++ mirror gets its line here, so such a batch runs, on the
+    reference, rather than computing a different episode. ``infos`` is kept for that seam."""
+    reasons: list[tuple[bool, str]] = []
     return next((why for on, why in reasons if on), None)
 
 
-def _book(env: CoCarryEnv) -> dict[str, Any]:
-    """A copy's constants and episode state for the compiled bookkeeping (after its reset)."""
+def _book(env: CoCarryEnv, info_rows: dict[str, np.ndarray] | None) -> dict[str, Any]:
+    """A copy's constants and episode state for the compiled bookkeeping (after its reset); with
+    ``info_rows`` (its rows of the batch's :class:`InfoArrays`) also its step infos."""
     m, duration = env.mocap, env.task.episode_len
     mocap = {**m.ring_state(), "draws": m.noise_draws(duration), "yaw_draws": m.yaw_noise_draws(duration),
              "faults": m.fault_windows(duration)}
@@ -128,6 +137,9 @@ def _book(env: CoCarryEnv) -> dict[str, Any]:
     lidar = writer.compiled_lidar(env.controllers, duration - env.time)
     if lidar is not None:  # the scanners (book_lidar.hpp), on their own buffers and noise draws
         book["lidar"] = lidar
+    book["safety"] = env.safety.compiled_book(on=info_rows is not None or env.safety.protective_stop)
+    if info_rows is not None:
+        book["infos"] = env.info_builder.compiled_book(info_rows, env.dt)
     return book
 
 
@@ -146,7 +158,11 @@ class BatchedCoCarryEnv:
             default: one per available core, at most ``n_envs``.
         team: robot types, with a scenario name.
         autoreset_mode: ``"next_step"``, ``"same_step"`` or ``"disabled"`` (module doc).
-        infos: return the per-agent info dicts (costs about as much as a copy's step).
+        infos: ``False``; ``True`` (or ``"dicts"``): one list of per-agent info dicts per copy,
+            as :class:`CoCarryEnv` gives; ``"arrays"``: one ``(n_envs, n_agents, ...)`` array
+            per key (:mod:`cocarry_env.envs.info_arrays`; the cheap form, for training).
+        bookkeeping: ``"compiled"`` (C++, the production path) or ``"python"`` (the copies'
+            CoCarryEnv code: the reference, for parity checks and measurements).
         **overrides: :func:`cocarry_env.make` overrides, with a scenario name.
 
     Raises:
@@ -156,7 +172,7 @@ class BatchedCoCarryEnv:
 
     def __init__(self, config: EnvConfig | str = "straps", n_envs: int = 1, *, num_threads: int | None = None,
                  team: str | tuple[str, ...] = ("moca", "kairos"), autoreset_mode: str = "next_step",
-                 infos: bool = False, **overrides: Any) -> None:
+                 infos: bool | str = False, bookkeeping: str = "compiled", **overrides: Any) -> None:
         if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise ConfigError(f"n_envs must be an integer >= 1, got {n_envs!r}")
         if autoreset_mode not in AUTORESET_MODES:
@@ -182,7 +198,11 @@ class BatchedCoCarryEnv:
         self.obs_dim = first.obs_size
         self.dt = first.dt
         self.autoreset_mode = autoreset_mode
-        self.return_infos = bool(infos)
+        if not (isinstance(infos, bool) or (isinstance(infos, str) and infos in INFO_FORMS)):
+            raise ConfigError(f"infos must be False, True, 'dicts' or 'arrays', got {infos!r}")
+        self.return_infos = infos is not False
+        #: ``"dicts"``, ``"arrays"`` or None (no infos).
+        self.info_form = None if infos is False else "arrays" if infos == "arrays" else "dicts"
         self.single_observation_space = first.observation_space(self.agents[0])
         #: Each robot's action bound, (3,) [m/s], or (6,) [m/s, rad/s] with ``twist_angular``.
         self.action_bound = action_bounds(first.angular)
@@ -197,7 +217,9 @@ class BatchedCoCarryEnv:
         self._ended = np.zeros(self.n_envs, dtype=bool)  # ended at the last step (next_step mode)
         self._options: list[dict[str, Any] | None] = [None] * self.n_envs
         self.last_errors: dict[int, BaseException] = {}
-        why = python_bookkeeping_reason(config, self.return_infos)
+        if bookkeeping not in BOOKKEEPINGS:
+            raise ConfigError(f"bookkeeping must be one of {list(BOOKKEEPINGS)}, got {bookkeeping!r}")
+        why = "asked for" if bookkeeping == "python" else python_bookkeeping_reason(config, self.return_infos)
         #: ``"compiled"``: the copies' per-step bookkeeping runs in C++ in the threaded pass (one
         #: dispatch per step); ``"python"``: each copy's CoCarryEnv code (:attr:`bookkeeping_reason`).
         self.bookkeeping = "python" if why else "compiled"
@@ -207,6 +229,9 @@ class BatchedCoCarryEnv:
         self._parts = np.zeros((self.n_envs, 3, self.n_agents))
         self._codes = np.zeros(self.n_envs, dtype=np.int32)
         self._part_keys = first.task.reward_terms
+        self._info = (InfoArrays(self.n_envs, self.n_agents, first.human.region_names) if self.return_infos
+                      else None)
+        self._info_rows = [] if self._info is None else [self._info.rows(i) for i in range(self.n_envs)]
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | Sequence[int | None] | None = None,
@@ -230,7 +255,7 @@ class BatchedCoCarryEnv:
         self._ended[:] = False
         self._broken = None
         self._was_reset = True
-        return self._obs.copy(), ({"infos": infos} if self.return_infos else {})
+        return self._obs.copy(), ({"infos": self._infos_out(infos)} if self.return_infos else {})
 
     def _per_copy(self, value: Any, name: str, one: type) -> list[Any]:
         if value is None:
@@ -255,11 +280,23 @@ class BatchedCoCarryEnv:
         self._options[i] = options
         self._obs[i] = env.observation_rows
         self._clip_counts[i] = 0
+        if self._info is not None:  # the compiled step counts on from the reset's infos
+            self._info.write_dicts(i, [infos[a] for a in self.agents])
         if self.bookkeeping == "compiled":
-            env.inner_loop.set_book(_book(env))
+            env.inner_loop.set_book(_book(env, self._info_rows[i] if self._info is not None else None))
         self._times[i] = env.time
         self._running[i] = True
         return [infos[a] for a in self.agents] if self.return_infos else None
+
+    def _infos_out(self, infos: list[list[dict] | None]) -> list[list[dict] | None] | dict[str, np.ndarray]:
+        """A step's infos in the batch's form: the per-copy dict lists, or the arrays (the copies
+        whose dicts are given written into them first)."""
+        if self.info_form == "dicts":
+            return list(infos)
+        for i, copy_infos in enumerate(infos):
+            if copy_infos is not None:
+                self._info.write_dicts(i, copy_infos)
+        return self._info.snapshot()
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray
@@ -348,11 +385,11 @@ class BatchedCoCarryEnv:
             extra["final_obs"] = self._obs.copy()
             extra["final_mask"] = done
             if self.return_infos:
-                extra["final_info"] = list(infos)
+                extra["final_info"] = self._infos_out(infos)
             for i in np.flatnonzero(done):
                 infos[i] = self._reset_copy(int(i), None, self._options[i])
         if self.return_infos:
-            extra["infos"] = infos
+            extra["infos"] = self._infos_out(infos)
         return self._obs.copy(), rewards, terms, truncs, extra
 
     def _end_failed(self, i: int, exc: BaseException) -> str:
@@ -379,9 +416,10 @@ class BatchedCoCarryEnv:
         """:meth:`step` with the bookkeeping in C++: ticks, sensing and bookkeeping of every
         copy in one threaded dispatch (:meth:`BatchRunner.step`)."""
         n = self.n_envs
+        infos: list[list[dict] | None] = [None] * n
         if self.autoreset_mode == "next_step" and self._ended.any():
             for i in np.flatnonzero(self._ended):
-                self._reset_copy(int(i), None, self._options[i])
+                infos[i] = self._reset_copy(int(i), None, self._options[i])
         if self.autoreset_mode == "disabled" and not self._running.all():
             raise ActionError(f"copies {np.flatnonzero(~self._running).tolist()} have ended; call reset()")
         active = self._running & ~self._ended
@@ -406,16 +444,40 @@ class BatchedCoCarryEnv:
         extra: dict[str, Any] = {
             "termination_reason": reasons, "actions_clipped": self._clip_counts.copy(),
             "reward_parts": {k: parts[:, j].copy() for j, k in enumerate(self._part_keys)}}
+        if self.return_infos:
+            self._compiled_infos(active, errors, codes, reasons, extra["reward_parts"], infos)
         if done.any():
             self._running &= ~done
             if self.autoreset_mode == "same_step":
                 extra["final_obs"] = self._obs.copy()
                 extra["final_mask"] = done
+                if self.return_infos:
+                    extra["final_info"] = self._infos_out(infos)
                 for i in np.flatnonzero(done):
-                    self._reset_copy(int(i), None, self._options[i])
+                    infos[i] = self._reset_copy(int(i), None, self._options[i])
+        if self.return_infos:
+            extra["infos"] = self._infos_out(infos) if self.info_form == "dicts" or done.any() else \
+                self._info.snapshot()
         if self.autoreset_mode == "next_step":
             self._ended = done
         return self._obs.copy(), rewards.copy(), terms, truncs, extra
+
+    def _compiled_infos(self, active: np.ndarray, errors: dict, codes: np.ndarray, reasons: list,
+                        parts: dict[str, np.ndarray], infos: list) -> None:
+        """After a compiled step: the infos' parts the step does not write (contacts, distances,
+        the path's label, the clip counts; :meth:`StepInfos.measure_compiled`) and, in the dict
+        form, each stepped copy's dicts into ``infos``."""
+        arrays = self._info.arrays
+        arrays["actions_clipped"][:] = self._clip_counts
+        for i in np.flatnonzero(active):
+            env = self.envs[i]
+            if i not in errors:  # a copy whose ticks raised reports what its rows last held
+                env.info_builder.measure_compiled(self._info_rows[i], float(self._times[i]),
+                                                  sensed=codes[i] != 3)
+            if self.info_form == "dicts":
+                extra = {k: v[i] for k, v in parts.items()}
+                extra["termination_reason"] = reasons[i]
+                infos[i] = self._info.dicts(int(i), env.human.path.label_names, extra)
 
     def _check_actions(self, actions: Any) -> np.ndarray:
         shape = (self.n_envs, self.n_agents, len(self.action_bound))

@@ -305,6 +305,8 @@ struct Yaw {
 };
 
 
+#include "book_safety.hpp"
+
 // The batched env's per-step bookkeeping in C++ (cocarry_env/envs/batched.py's compiled path):
 // the task's rules of cocarry_env/task/rules.py (TaskRules) for the configurations it takes,
 // mirrored function by function under the same names, in CoCarryEnv.step's order:
@@ -316,18 +318,21 @@ struct Yaw {
 //   episode_end        <- TaskRules.episode_end (as a code: 0 running, 1 truncated, 2, 3)
 //   reward_parts       <- TaskRules.reward_parts
 //   angular_row        <- TaskRules.angular_row (AngularBook, action_mode="twist_angular")
-// and the sensing models they read: the motion capture, whole (MocapBook in book_mocap.hpp:
-// sampling on the grid t0 + k / rate, the velocity and yaw-rate noise, dropouts and freezes,
-// the latency's ring buffer, from the draws and fault windows Python takes from the copy's own
-// streams at the reset), the wrist sensor with its faults (book_wrist.hpp's WristBook:
-// sensing/wrist.py's WristSensor.measure, its draws taken by Python at the reset), the start
-// offsets turned with the torso's yaw joint (book_wrist.hpp's TurnBook:
-// ObservationWriter.turned_offsets) and each robot's laser scanner (book_lidar.hpp:
+// with, after the drop test, the human safety monitor and its protective stop (code 4; v_d held
+// at zero: CoCarryEnv.judge_step) and, with infos on, the step infos (book_safety.hpp's
+// SafetyBook and InfoBook), and the sensing models they read: the motion capture, whole
+// (MocapBook in book_mocap.hpp: sampling on the grid t0 + k / rate, the velocity and yaw-rate
+// noise, dropouts and freezes, the latency's ring buffer, from the draws and fault windows
+// Python takes from the copy's own streams at the reset), the wrist sensor with its faults
+// (book_wrist.hpp's WristBook: sensing/wrist.py's WristSensor.measure, its draws taken by
+// Python at the reset), the start offsets turned with the torso's yaw joint (book_wrist.hpp's
+// TurnBook: ObservationWriter.turned_offsets) and each robot's laser scanner (book_lidar.hpp:
 // sensing/lidar.py's scan with mj_multiRay, its points to the base avoidance, its ranges into
 // the rows). Python fills it at every reset (set_book, from TaskRules.compiled_book and
-// ObservationWriter's compiled_book and compiled_lidar); tests/test_vector.py,
-// tests/test_vector_mocap.py, tests/test_vector_wrist.py and tests/test_vector_lidar.py check
-// the episodes against CoCarryEnv's.
+// ObservationWriter's compiled_book and compiled_lidar, the safety monitor's and the infos'
+// compiled_book); tests/test_vector.py, tests/test_vector_mocap.py, tests/test_vector_wrist.py,
+// tests/test_vector_lidar.py and tests/test_vector_infos.py check the episodes against
+// CoCarryEnv's.
 #include "book_lidar.hpp"
 
 struct Book {
@@ -348,6 +353,8 @@ struct Book {
   int obj_body = 0;
   py::array_t<long long> obs_clipped;
   Lidar lidar;  // off without EnvConfig.lidar
+  SafetyBook safety;  // book_safety.hpp
+  InfoBook infos;
 };
 
 class FastLoop {
@@ -788,6 +795,8 @@ class FastLoop {
     k.angular.load(b, robots_.size());
     if (k.angular.on != angular_)
       throw std::invalid_argument("set_book: the angular entries need the loop's angular extension (set_rotation)");
+    if (b.contains("safety")) k.safety.set(b["safety"].cast<py::dict>(), f_regions_total_.size);
+    if (b.contains("infos")) k.infos.set(b["infos"].cast<py::dict>(), n_robots(), f_regions_.size);
     k.on = true;
     book_ = std::move(k);
   }
@@ -795,7 +804,8 @@ class FastLoop {
   // One policy step of the batched env, with the GIL released (BatchStepper.step): the
   // actions (n_robots, action_width()) into v_d (and omega_d), the ticks, then the bookkeeping (struct Book) into obs
   // (n_robots, obs_dim), reward (n_robots,), parts (3, n_robots: alignment, force,
-  // smoothness) and code (0 running, 1 truncated, 2 dropped, 3 diverged). Returns the time.
+  // smoothness) and code (0 running, 1 truncated, 2 dropped, 3 diverged, 4 protective stop).
+  // Returns the time.
   // The order is CoCarryEnv.step's: each call below mirrors the cocarry_env.task.rules
   // function (or the sensing model) of the same name.
   double book_step(int n, double t, bool twist_mode, const double* action, double* times, double* vh,
@@ -833,8 +843,22 @@ class FastLoop {
       plan_at(t, plan, plan_v);
       dropped = object_dropped(b.xpos[3 * b.obj_body + 2], plan[2]);
     }
-    *code = episode_end(is_diverged ? 3 : dropped ? 2 : 0, t);
+    // CoCarryEnv.judge_step: the safety monitor after the drop test; its stop holds the robots.
+    const bool stopped = !is_diverged && !dropped && b.safety.on && b.safety.update(t, f_regions_total_.data);
+    if (stopped) {
+      for (py::ssize_t i = 0; i < v_d_.size; ++i) v_d_[i] = 0.0;
+      for (py::ssize_t i = 0; omega_d_.data && i < omega_d_.size; ++i) omega_d_[i] = 0.0;
+    }
+    *code = episode_end(is_diverged ? 3 : dropped ? 2 : stopped ? 4 : 0, t);
     reward_parts(obs, is_diverged, reward, parts);
+    if (b.infos.on)  // the wrist sensors' counts are WristBook's
+      b.infos.write(t, !is_diverged, robots_, f_ee_.data, f_human_.data, f_regions_.data, f_regions_total_.data,
+                    f_regions_.size, p_h_.data, v_h_.data, qpos_.data, actuator_force_.data,
+                    b.obs_clipped.data(), b.safety,
+                    [&](int row) {
+                      const auto& c = b.wrist.robots[row];
+                      return WristCounts{c.saturated_samples, c.spikes, c.drift_magnitude()};
+                    });
     return t;
   }
 
