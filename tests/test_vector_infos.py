@@ -139,8 +139,8 @@ def test_the_monitor_runs_without_the_stop_when_infos_are_on(team, over):
 
 def test_obstacle_clearance_contacts_and_limits_match_the_single_env():
     """A thin pillar in MOCA's arm (arm-obstacle contacts from the start, clearances, actuator
-    limit counts under full-speed actions, truncation by max_cycles), without the scanner
-    (which keeps the Python bookkeeping) and so without avoidance."""
+    limit counts under full-speed actions, truncation by max_cycles), without the scanner and
+    so without avoidance (MOCA stays in the pillar's contact)."""
     cfg = build_config("closet_pillar", ("moca", "kairos"), settle_time=0.3, lidar=None, controllers=(),
                        max_cycles=40)
     _, layout = build_scene(cfg.scene)
@@ -166,11 +166,10 @@ def test_an_unknown_info_form_is_refused():
 
 
 def test_the_array_form_on_the_python_bookkeeping_holds_its_dicts():
-    """A batch the compiled bookkeeping cannot take (the wrist sensor's noise) gives the same
-    arrays, made from the copies' own dicts."""
+    """The Python reference bookkeeping gives the same arrays, made from the copies' own dicts."""
     over = {**COMPILED, "wrist_sensor": WristSensorConfig(noise_std=0.5), "max_cycles": 6}
     batches = [BatchedCoCarryEnv("straps", 2, num_threads=1, team="moca", autoreset_mode="same_step",
-                                 infos=form, **over) for form in (True, "arrays")]
+                                 infos=form, bookkeeping="python", **over) for form in (True, "arrays")]
     assert [b.bookkeeping for b in batches] == ["python", "python"]
     extras = [b.reset(seed=7)[1] for b in batches]
     a = np.full((2, 1, 3), 0.05)
@@ -184,3 +183,19 @@ def test_the_array_form_on_the_python_bookkeeping_holds_its_dicts():
                                  f"{form} {step}")
         extras = [b.step(a)[4] for b in batches]
     assert finals == 1
+
+
+def test_the_wrist_faults_counts_reach_the_infos():
+    """The wrist sensor's faults (book_wrist.hpp) in the compiled infos: saturated samples,
+    spikes and the drift, the single env's to 1e-9, over every sensing fault and the scanner."""
+    from cocarry_env.sensing.lidar import LaserConfig
+    from cocarry_env.sensing.mocap import MocapConfig
+    from cocarry_env.sensing.wrist import WristFaults
+
+    faults = WristFaults(noise_std=0.5, bias_drift_rate=0.5, spike_rate=2.0, spike_magnitude=80.0,
+                         saturation=(40.0, 40.0, 60.0), spike_filter="median3")
+    over = {**COMPILED, "wrist_faults": faults, "lidar": LaserConfig(),
+            "mocap": MocapConfig(dropout_rate=1.0, freeze_rate=1.0, noise_std=0.01)}
+    batch, twin, singles = _pair(build_config("straps", ("moca", "kairos"), **over), 2)
+    _, most = _run(batch, singles, [1, 2], 60, scale=2.0, twin=twin)
+    assert most["wrist_spikes"] >= 1 and most["wrist_saturated_samples"] >= 1

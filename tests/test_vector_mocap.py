@@ -35,11 +35,11 @@ def _angular_actions(rng, n_envs, n_agents):
     return np.concatenate([v, w], axis=2)
 
 
-def _check_episodes(scenario, team, over, *, actions=None, options=None, infos=False):
-    """Batch of 2 (compiled bookkeeping; with ``infos`` the Python one) vs single envs: the
+def _check_episodes(scenario, team, over, *, actions=None, options=None, bookkeeping="compiled"):
+    """Batch of 2 (the compiled bookkeeping, or the Python reference) vs single envs: the
     reset, an episode, the next-step autoreset through it, and a second episode."""
-    batch = BatchedCoCarryEnv(scenario, 2, num_threads=2, team=team, infos=infos, **over)
-    assert batch.bookkeeping == ("python" if infos else "compiled")
+    batch = BatchedCoCarryEnv(scenario, 2, num_threads=2, team=team, bookkeeping=bookkeeping, **over)
+    assert batch.bookkeeping == bookkeeping
     singles = [make(scenario, team=team, **over) for _ in range(2)]
     obs, _ = batch.reset(seed=[5, 6], options=options)
     for k, env in enumerate(singles):
@@ -81,18 +81,18 @@ def test_a_mocap_reset_option_with_faults_runs_compiled():
     _check_episodes("straps", "moca", COMPILED, options={"mocap": BOTH})
 
 
-@pytest.mark.parametrize(("scenario", "team", "mocap", "infos"), [
-    ("closet", "moca,kairos", MocapConfig(), False),
-    ("closet", "kairos", YAW_NOISE, False),
-    ("closet", "moca", YAW_NOISE, True),  # the Python bookkeeping takes it too
+@pytest.mark.parametrize(("scenario", "team", "mocap", "bookkeeping"), [
+    ("closet", "moca,kairos", MocapConfig(), "compiled"),
+    ("closet", "kairos", YAW_NOISE, "compiled"),
+    ("straps_turn", "moca,kairos", YAW_NOISE, "compiled"),  # the torso turns: the angular ACI's case
+    ("closet", "moca", YAW_NOISE, "python"),  # the reference takes it too
 ])
-def test_the_batch_runs_the_angular_extension(scenario, team, mocap, infos):
+def test_the_batch_runs_the_angular_extension(scenario, team, mocap, bookkeeping):
     """``action_mode="twist_angular"``: actions [v_d, omega_d] clipped and counted, omega_d into
     the ticks, and the angular entries (wrist torque, reported yaw rate with its noise and
-    faults, lever, tare) in the rows: CoCarryEnv's episodes at 1e-9 (a non-turning path: the
-    torso's yaw joint keeps the bookkeeping in Python)."""
+    faults, lever, tare) in the rows: CoCarryEnv's episodes at 1e-9, on a path that turns too."""
     over = {**COMPILED, "mocap": mocap, "action_mode": "twist_angular"}
-    batch, singles = _check_episodes(scenario, team, over, actions=_angular_actions, infos=infos)
+    batch, singles = _check_episodes(scenario, team, over, actions=_angular_actions, bookkeeping=bookkeeping)
     assert batch.obs_dim == singles[0].obs_size and batch.single_action_space.shape == (6,)
     batch.reset(seed=5)
     rng = np.random.default_rng(2)

@@ -123,7 +123,7 @@ def python_bookkeeping_reason(config: EnvConfig, infos: bool) -> str | None:
     return next((why for on, why in reasons if on), None)
 
 
-def _book(env: CoCarryEnv, info_rows: dict[str, np.ndarray] | None) -> dict[str, Any]:
+def _book(env: CoCarryEnv, info_rows: dict[str, np.ndarray] | None = None) -> dict[str, Any]:
     """A copy's constants and episode state for the compiled bookkeeping (after its reset); with
     ``info_rows`` (its rows of the batch's :class:`InfoArrays`) also its step infos."""
     m, duration = env.mocap, env.task.episode_len
