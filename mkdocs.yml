@@ -69,6 +69,7 @@ nav:
       - "controllers: admittance, ACI": api/controllers.md
       - "controllers: policies": api/policies.md
       - "controllers: whole-body control": api/wbc.md
+      - "controllers: the CLIK's exact QP": api/wbc-qp.md
       - "benchmarks: the bench": api/benchmarks.md
       - "benchmarks: reports": api/reports.md
       - "benchmarks: claims, lag sweep": api/claims.md

@@ -7,8 +7,8 @@ robot: compiled built-ins in the batch, the Python policies with the single env)
 configured, and with :data:`SENSING` (a 72-beam scanner, motion-capture noise, dropouts and
 freezes, yaw-rate noise, a noisy, drifting, spiking wrist sensor). Each row says which
 bookkeeping the batch ran (``compiled``, or ``python`` with the reason from
-:func:`cocarry_env.envs.batched.python_bookkeeping_reason`): a row on the Python bookkeeping is
-a feature not yet on the compiled path.
+``BatchedCoCarryEnv.bookkeeping_reason``): a row on the Python bookkeeping would be a feature
+not on the compiled path (there is none today).
 
 Targets (issue 25): batched tick <= 1.5x a raw ``mj_step`` per core on every scenario with the
 sensing on; single env tick <= 2x.

@@ -114,17 +114,17 @@ def test_obstacle_points_refuse_what_does_not_fit():
 @needs_build
 def test_batched_env_runs_the_single_envs_avoiding_episodes():
     """The batched env takes the obstacle scenarios (the dampers in its compiled loop, two C++
-    threads, Kairos's damper QP through the GIL, the scans in its compiled bookkeeping):
+    threads, Kairos's damper QP in C++, the scans in its compiled bookkeeping):
     copy i is CoCarryEnv with the same seed and actions, to 1e-9, the robots driven backwards
     into the pillar's dampers."""
-    from cocarry_env.envs.batched import BatchedCoCarryEnv, python_bookkeeping_reason
+    from cocarry_env.envs.batched import BatchedCoCarryEnv
     from cocarry_env.envs.registry import make
     from cocarry_env.world.scene import HumanConfig
 
     path = PathConfig(backwards=1.4, sideways=0.0, down=0.0, up=0.0, speed=0.4, start_delay=0.2, end_hold=0.0)
     over = {"human": HumanConfig(path=path), "settle_time": 0.5, "max_cycles": 250}
     batch = BatchedCoCarryEnv("closet_pillar", 2, num_threads=2, team="kairos,moca", **over)
-    assert python_bookkeeping_reason(batch.config, False) is None and batch.bookkeeping == "compiled"
+    assert batch.config.lidar is not None and batch.bookkeeping == "compiled"
     singles = [make("closet_pillar", team="kairos,moca", **over) for _ in range(2)]
     agents = batch.agents
     batch.reset(seed=[5, 6])

@@ -324,19 +324,25 @@ def autoreset_against(batch, singles):
         np.testing.assert_allclose(obs[k], _stack(env.reset()[0], batch.agents), rtol=0, atol=1e-9)
 
 
-@pytest.mark.parametrize("over", [
-    {"mocap": MocapConfig(dropout_rate=1.0, yaw_rate_noise_std=0.1)},
-    {"wrist_sensor": WristSensorConfig(noise_std=0.5)},
-    {"protective_stop": True, "lidar": LaserConfig()},
+@pytest.mark.parametrize(("scenario", "over"), [
+    ("straps", {"mocap": MocapConfig(dropout_rate=1.0, yaw_rate_noise_std=0.1),
+                "action_mode": "twist_angular"}),
+    ("straps", {"wrist_sensor": WristSensorConfig(noise_std=0.5)}),
+    ("straps", {"protective_stop": True, "lidar": LaserConfig()}),
+    ("straps_turn", {}),
+    ("closet_pillar", {"team": "moca,kairos"}),  # the dampers' QP in C++ too
 ])
 @pytest.mark.parametrize("infos", [False, True, "arrays"])
-def test_nothing_the_batch_takes_leaves_the_compiled_bookkeeping(over, infos):
-    """Every feature runs in C++ (issue 25); the Python bookkeeping is the reference, asked for."""
-    batch = BatchedCoCarryEnv("straps", 1, num_threads=1, team="moca", infos=infos, **{**COMPILED, **over})
+def test_nothing_the_batch_takes_leaves_the_compiled_bookkeeping(scenario, over, infos):
+    """Every feature runs in C++ (issue 25); the Python bookkeeping is the reference, asked for
+    by name, and an unknown one is refused."""
+    kw = {"num_threads": 1, "team": "moca", "infos": infos, **COMPILED, **over}
+    batch = BatchedCoCarryEnv(scenario, 1, **kw)
     assert (batch.bookkeeping, batch.bookkeeping_reason) == ("compiled", None)
-    reference = BatchedCoCarryEnv("straps", 1, num_threads=1, team="moca", infos=infos, bookkeeping="python",
-                                  **{**COMPILED, **over})
-    assert reference.bookkeeping == "python" and reference.bookkeeping_reason == "asked for"
+    reference = BatchedCoCarryEnv(scenario, 1, bookkeeping="python", **kw)
+    assert (reference.bookkeeping, reference.bookkeeping_reason) == ("python", "asked for")
+    with pytest.raises(ConfigError, match=r"bookkeeping must be one of \['compiled', 'python'\]"):
+        BatchedCoCarryEnv(scenario, 1, bookkeeping="numba", **kw)
 
 
 def test_a_failing_controller_in_one_copy_ends_the_whole_batch():

@@ -11,12 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cocarry_env.envs.batched import BatchedCoCarryEnv, python_bookkeeping_reason
+from cocarry_env.envs.batched import BatchedCoCarryEnv
 from cocarry_env.envs.observations import obstacle_reach
 from cocarry_env.envs.registry import make
 from cocarry_env.loop import compiled as fast_loop
 from cocarry_env.paths.paper import PathConfig
-from cocarry_env.scenarios import OBSTACLE_SCENARIOS, build_config
+from cocarry_env.scenarios import OBSTACLE_SCENARIOS
 from cocarry_env.sensing.lidar import LaserConfig, LaserScanner
 from cocarry_env.sensing.mocap import MocapConfig
 from cocarry_env.world.scene import HumanConfig
@@ -127,11 +127,6 @@ def test_the_scanners_noise_has_its_own_stream():
     (a, _), (b, _), (c, _) = runs[0.05]
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a[:, start:], c[:, start:])
-
-
-def test_a_scanner_no_longer_sends_the_batch_to_python():
-    cfg = build_config("closet_pillar", TEAM)
-    assert cfg.lidar is not None and python_bookkeeping_reason(cfg, False) is None
 
 
 def test_scanners_on_robots_that_do_not_avoid_run_the_single_envs_episodes():

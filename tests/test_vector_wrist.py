@@ -7,11 +7,10 @@ import numpy as np
 import pytest
 from test_vector import COMPILED, _run_against, _stack, autoreset_against, start_compiled_against
 
-from cocarry_env.envs.batched import BatchedCoCarryEnv, python_bookkeeping_reason
+from cocarry_env.envs.batched import BatchedCoCarryEnv
 from cocarry_env.envs.registry import make
 from cocarry_env.loop import compiled as fast_loop
 from cocarry_env.paths.waypoints import Waypoint, WaypointPathConfig
-from cocarry_env.scenarios import build_config
 from cocarry_env.sensing.wrist import WristFaults, WristSensor
 from cocarry_env.world.scene import HumanConfig
 
@@ -102,12 +101,6 @@ def test_compiled_state_replays_what_measure_draws():
     ideal = WristSensor(WristFaults())
     ideal.reset(np.random.default_rng(0))
     assert ideal.compiled_state(n, dt)["horizon"] == 0  # draws nothing: no horizon to run out of
-
-
-def test_wrist_faults_and_turns_no_longer_need_python_bookkeeping():
-    cfg = build_config("straps", ("moca",), **{**COMPILED, "wrist_faults": ALL_FAULTS, "human": TURN})
-    assert cfg.scene.human.has_yaw_joint and not cfg.wrist_faults.is_ideal
-    assert python_bookkeeping_reason(cfg, infos=False) is None
 
 
 def test_the_wrist_counts_and_the_turn_refuse_what_cannot_be():

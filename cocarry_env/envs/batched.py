@@ -7,8 +7,8 @@ inner loop, so copy ``i`` reset with seed ``s`` runs the episode a ``CoCarryEnv`
 runs in C++ with the GIL released, over ``num_threads`` worker threads
 (:class:`cocarry_env.loop.compiled.BatchRunner`), in one of two ways (:attr:`BatchedCoCarryEnv.bookkeeping`):
 
-- ``"compiled"`` (the default, and every configuration the batch takes: nothing falls back,
-  :func:`python_bookkeeping_reason`): each copy's ticks, a kinematics-only sensing pass and
+- ``"compiled"`` (the default, and every configuration the batch takes runs on it: nothing
+  falls back to Python): each copy's ticks, a kinematics-only sensing pass and
   the env's per-step bookkeeping (the whole motion capture: sampling, velocity and yaw-rate
   noise, dropouts and freezes, latency (``book_mocap.hpp``); the wrist sensor with its faults:
   bias drift, noise, spikes, saturation and its counts, the ``median3`` filter
@@ -98,7 +98,7 @@ from cocarry_env.errors import ActionError, ConfigError, SimulationError
 from cocarry_env.loop.compiled import BatchRunner
 from cocarry_env.scenarios import build_config
 
-__all__ = ["AUTORESET_MODES", "BatchedCoCarryEnv", "SingleAgentVectorEnv", "python_bookkeeping_reason"]
+__all__ = ["AUTORESET_MODES", "BOOKKEEPINGS", "BatchedCoCarryEnv", "SingleAgentVectorEnv"]
 
 AUTORESET_MODES: tuple[str, ...] = ("next_step", "same_step", "disabled")
 
@@ -109,18 +109,6 @@ BOOKKEEPINGS: tuple[str, ...] = ("compiled", "python")
 # BatchedCoCarryEnv.wrist_state's entries (WristSensor's attributes): counts, then norms [N].
 _WRIST_COUNTS = ("samples", "saturated_samples", "saturated_axis_samples", "spikes")
 _WRIST_MAGNITUDES = ("drift_magnitude", "max_drift_magnitude")
-
-
-def python_bookkeeping_reason(config: EnvConfig, infos: bool) -> str | None:
-    """Why a batch of ``config`` keeps the per-step bookkeeping in Python (each copy's
-    CoCarryEnv code, under the GIL), or None where the compiled one runs it (``_fast_loop.cpp``'s
-    Book: every configuration the batch takes today, with any motion capture, either twist
-    action mode, the wrist sensor with every fault, turning paths, the laser scanners, the
-    safety monitor and its protective stop, with or without infos). A feature added to the
-    env's Python step before its C++ mirror gets its line here, so such a batch runs, on the
-    reference, rather than computing a different episode. ``infos`` is kept for that seam."""
-    reasons: list[tuple[bool, str]] = []
-    return next((why for on, why in reasons if on), None)
 
 
 def _book(env: CoCarryEnv, info_rows: dict[str, np.ndarray] | None = None) -> dict[str, Any]:
@@ -219,11 +207,11 @@ class BatchedCoCarryEnv:
         self.last_errors: dict[int, BaseException] = {}
         if bookkeeping not in BOOKKEEPINGS:
             raise ConfigError(f"bookkeeping must be one of {list(BOOKKEEPINGS)}, got {bookkeeping!r}")
-        why = "asked for" if bookkeeping == "python" else python_bookkeeping_reason(config, self.return_infos)
         #: ``"compiled"``: the copies' per-step bookkeeping runs in C++ in the threaded pass (one
-        #: dispatch per step); ``"python"``: each copy's CoCarryEnv code (:attr:`bookkeeping_reason`).
-        self.bookkeeping = "python" if why else "compiled"
-        self.bookkeeping_reason = why
+        #: dispatch per step); ``"python"``: each copy's CoCarryEnv code, the reference.
+        self.bookkeeping = bookkeeping
+        #: Why the bookkeeping is Python's (``"asked for"``: no configuration falls back), or None.
+        self.bookkeeping_reason = "asked for" if bookkeeping == "python" else None
         self._clip_counts = np.zeros((self.n_envs, self.n_agents), dtype=np.int64)
         self._rewards = np.zeros((self.n_envs, self.n_agents))
         self._parts = np.zeros((self.n_envs, 3, self.n_agents))

@@ -91,8 +91,10 @@ def solve_dual_qp(H: np.ndarray, g: np.ndarray, lb: np.ndarray, ub: np.ndarray, 
     Args:
         H: (n, n), symmetric positive definite (its upper triangle is read).
         g: (n,).
-        lb, ub: (n,) bounds, ``lb <= ub`` (use +-inf for none).
-        C, b: (m, n) and (m,) inequality rows ``C x >= b``, or None.
+        lb: (n,) lower bounds, ``lb <= ub`` (-inf for none).
+        ub: (n,) upper bounds (+inf for none).
+        C: (m, n) inequality rows ``C x >= b``, or None.
+        b: (m,) their right-hand sides, or None.
         max_steps: the most primal or dual steps before giving up (status ``max_iter``).
 
     Returns:
