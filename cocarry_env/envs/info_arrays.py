@@ -16,9 +16,9 @@ Array form (``BatchedCoCarryEnv(infos="arrays")``): keys and units as the dicts'
 The reward parts and ``termination_reason`` are in the step's extra dict already
 (``reward_parts``, ``termination_reason``); the dict form adds them to each agent's dict.
 
-The wrist sensor's ``wrist_spikes`` and ``wrist_drift`` are those of the ideal sensor (0): the
-compiled bookkeeping runs only the noise-free wrist sensor so far (a batch with wrist faults
-keeps the Python bookkeeping, whose arrays come from its dicts).
+The wrist sensors' ``wrist_saturated_samples``, ``wrist_spikes`` and ``wrist_drift`` are the
+compiled bookkeeping's (``book_wrist.hpp``) or, on the Python reference bookkeeping, those of
+the copies' own sensors (its arrays come from its dicts).
 """
 
 from __future__ import annotations

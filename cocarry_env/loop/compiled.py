@@ -368,8 +368,8 @@ class BatchRunner:
         3), or (n_copies, n_robots, 6) ``[v_d, omega_d]`` with the angular extension, in; observations
         (n_copies, n_robots, obs_dim), rewards (n_copies, n_robots), reward parts (n_copies, 3,
         n_robots: alignment, force, smoothness) and codes (n_copies,) int32 (0 running, 1 truncated, 2
-        object dropped, 3 physics diverged) out, in place. Returns the copies that raised, with their
-        errors."""
+        object dropped, 3 physics diverged, 4 protective stop) out, in place. Returns the copies
+        that raised, with their errors."""
         return self._errors(self._stepper.step(n, times, active, True, actions, obs, rewards, parts, codes))
 
     def _errors(self, failed: list[int]) -> dict[int, BaseException]:
