@@ -103,7 +103,7 @@ struct DualQP {
   }
 
  private:
-  Eigen::LLT<Mat> llt_;
+  Eigen::LLT<Mat, Eigen::Upper> llt_;  // reads the upper triangle, as dpotrf(lower=0)
   Mat N_, B_, S_;
   Vec x0_, s_, n_p_, hn_, z_, r_, rhs_, col_, offsets_;
 
