@@ -290,6 +290,11 @@ class CompiledLoop:
         the episode, written once here."""
         self.prepare_run()
         if "lidar" in book:  # the scanners cast their rays with the library's mj_multiRay
+            # book_lidar.hpp calls it with the 12 arguments of MuJoCo's that return normals; an
+            # older library would take them shifted and cast nothing: refuse it by name.
+            if "normal" not in (mujoco.mj_multiRay.__doc__ or ""):
+                raise ConfigError(f"EnvConfig.lidar: the compiled scan needs a MuJoCo whose mj_multiRay "
+                                  f"returns normals (this one is {mujoco.__version__}); upgrade mujoco")
             multi_ray = ctypes.cast(_mujoco_library().mj_multiRay, ctypes.c_void_p).value
             book = {**book, "lidar": {**book["lidar"], "multi_ray": multi_ray}}
         self._loop.set_book(book)
