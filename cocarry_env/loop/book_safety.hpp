@@ -104,17 +104,6 @@ struct SafetyBook {
   }
 };
 
-// Eq. 1 per axis, v <- a v + b f (with the deadband: b sign(f) max(|f| - db, 0)), as
-// AdmittanceFilter.update (and BuiltinPolicies' slots, the same operations).
-inline void admittance_step(const double* a, const double* b, const double* deadband, bool use_deadband,
-                            const double* f, double* v) {
-  for (int k = 0; k < 3; ++k) {
-    const double w = use_deadband ? std::copysign(std::max(std::fabs(f[k]) - deadband[k], 0.0), f[k]) * b[k]
-                                  : b[k] * f[k];
-    v[k] = v[k] * a[k] + w;
-  }
-}
-
 // One robot's wrist sensor counts (WristSensor's saturated_samples, spikes, drift_magnitude).
 struct WristCounts {
   long long saturated_samples = 0, spikes = 0;
@@ -229,7 +218,7 @@ struct InfoBook {
     for (const Robot& r : robots) {
       const int i = r.row;
       if (sensed) {
-        admittance_step(&adm_a[3 * i], &adm_b[3 * i], &adm_db[3 * i], adm_use_db[i], f_ee_now + 3 * i,
+        cocarry::admittance_step(&adm_a[3 * i], &adm_b[3 * i], &adm_db[3 * i], adm_use_db[i], f_ee_now + 3 * i,
                         &adm_v[3 * i]);
         for (int a = 0; a < 3; ++a) p_ee[3 * i + a] = r.terms.p[a];
         count_limits(r, actuator_force);

@@ -27,6 +27,8 @@
 #include <string>
 #include <vector>
 
+#include "controllers/wbc/kernels.hpp"
+
 namespace cocarry {
 
 namespace py = pybind11;
@@ -318,13 +320,9 @@ class BuiltinPolicies {
       refuse("r_ee_human not finite");
   }
 
-  // Eq. 1: v <- a v + b f per axis (with the deadband: b sign(f) max(|f| - db, 0)).
+  // Eq. 1 on the slot's filter (kernels.hpp's admittance_step).
   static void filter(PolicySlot& p, const double* f) {
-    for (int k = 0; k < 3; ++k) {
-      const double w = p.use_deadband ? std::copysign(std::max(std::fabs(f[k]) - p.deadband[k], 0.0), f[k]) * p.b[k]
-                                      : p.b[k] * f[k];
-      p.v[k] = p.v[k] * p.a[k] + w;
-    }
+    admittance_step(p.a, p.b, p.deadband, p.use_deadband, f, p.v);
   }
 
   // After the index: the rate limit (rate_limited()), the motion-capture weight

@@ -43,6 +43,18 @@ using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 
 constexpr int N_BASE = 3;  // planar x, y, yaw of the omnidirectional base
 
+// Eq. 1 per axis (controllers/admittance.py's AdmittanceFilter.update, its exact ZOH):
+// v <- a v + b f, with the deadband b sign(f) max(|f| - db, 0). The built-in policies' slots
+// and the batched env's infos (v_adm) both step it here.
+inline void admittance_step(const double* a, const double* b, const double* deadband, bool use_deadband,
+                            const double* f, double* v) {
+  for (int k = 0; k < 3; ++k) {
+    const double w = use_deadband ? std::copysign(std::max(std::fabs(f[k]) - deadband[k], 0.0), f[k]) * b[k]
+                                  : b[k] * f[k];
+    v[k] = v[k] * a[k] + w;
+  }
+}
+
 // The robot's state became unusable (non-finite numbers); Python sees SimulationError.
 struct SimulationFailure : std::runtime_error {
   using std::runtime_error::runtime_error;
