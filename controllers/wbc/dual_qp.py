@@ -98,8 +98,8 @@ def solve_dual_qp(H: np.ndarray, g: np.ndarray, lb: np.ndarray, ub: np.ndarray, 
         max_steps: the most primal or dual steps before giving up (status ``max_iter``).
 
     Returns:
-        The :class:`QPResult`. When not solved, ``x`` is where the method stopped (the
-        unconstrained minimiser if ``H`` is not positive definite): the caller decides.
+        The :class:`QPResult`. When not solved, ``x`` is where the method stopped (zeros if
+        ``H`` is not positive definite, NaN for a non-finite problem): the caller decides.
     """
     g = np.asarray(g, dtype=float)
     n = g.shape[0]
