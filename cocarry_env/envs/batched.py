@@ -210,8 +210,6 @@ class BatchedCoCarryEnv:
         #: ``"compiled"``: the copies' per-step bookkeeping runs in C++ in the threaded pass (one
         #: dispatch per step); ``"python"``: each copy's CoCarryEnv code, the reference.
         self.bookkeeping = bookkeeping
-        #: Why the bookkeeping is Python's (``"asked for"``: no configuration falls back), or None.
-        self.bookkeeping_reason = "asked for" if bookkeeping == "python" else None
         self._clip_counts = np.zeros((self.n_envs, self.n_agents), dtype=np.int64)
         self._rewards = np.zeros((self.n_envs, self.n_agents))
         self._parts = np.zeros((self.n_envs, 3, self.n_agents))
@@ -484,6 +482,11 @@ class BatchedCoCarryEnv:
         return a
 
     # ------------------------------------------------------------------ extras
+    @property
+    def bookkeeping_reason(self) -> str | None:
+        """Why the bookkeeping is Python's (``"asked for"``: no configuration falls back), or None."""
+        return "asked for" if self.bookkeeping == "python" else None
+
     @property
     def resetting(self) -> np.ndarray:
         """The copies the next :meth:`step` resets (``next_step`` autoreset), (n_envs,) bool."""
