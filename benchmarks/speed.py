@@ -3,7 +3,7 @@
 Prints a table and writes JSON with: raw ``mj_step`` on the same compiled scene; the full env
 (both scenarios, MOCA + Kairos, ACI on every robot) at ``policy_hz`` 100 and 1000 as
 real-time factor and policy steps per second; the cost per physics tick split into physics,
-each whole-body controller, ACI, motion capture, observation and the rest; the ratio of a
+each whole-body controller, ACI, the step's compiled bookkeeping and the rest; the ratio of a
 full tick to a raw ``mj_step``; ``reset()`` time (first, which settles the scene, and
 repeated, which restores the settled state); steps per second with 1 and 2 worker processes;
 peak memory per env. Each figure is the median over ``--repeats`` runs, with min and max.
@@ -93,25 +93,31 @@ def run_env(scenario: str, policy_hz: float, seconds: float, backend: str = "aut
     return {"rtf": done / policy_hz / wall, "steps_per_s": done / wall}
 
 
-def tick_breakdown(scenario: str, seconds: float = 2.0, policy_hz: float = 100.0) -> dict[str, float]:
+def tick_breakdown(scenario: str, seconds: float = 2.0, policy_hz: float = 100.0,
+                   bookkeeping: str = "auto") -> dict[str, float]:
     """Microseconds per physics tick spent in each part of the stack.
 
     Compiled loop: physics, each whole-body controller (with its Pinocchio pass), the human's
-    targets and the loop's own bookkeeping are timed inside the C++ loop; motion capture,
-    observation (sensing, Pinocchio state for the observation, wrist sensor model, admittance),
-    ACI, rewards with infos, and the rest of ``step`` (action checks, limits, safety) in
-    Python. Per policy step costs are spread over its physics ticks.
+    targets and the loop's own per-tick work are timed inside the C++ loop, and with the
+    compiled bookkeeping (the default) the step's ``bookkeeping`` too (motion capture, wrist
+    sensor, observation, safety, reward, the infos' arrays); the ACI and the rest of ``step``
+    (action checks, the Python step with the infos' contacts and dicts) in Python. With the
+    Python bookkeeping (``bookkeeping="python"``) its parts are timed in Python instead: motion
+    capture, observation (sensing, Pinocchio state for the observation, wrist sensor model,
+    admittance), rewards with infos. Per policy step costs are spread over its physics ticks.
     """
     from cocarry_env.envs.agents import resolve_policies
     from cocarry_env.envs.registry import make
 
-    env = make(scenario, team=TEAM, policy_hz=policy_hz)
+    env = make(scenario, team=TEAM, policy_hz=policy_hz, bookkeeping=bookkeeping)
     obs, _ = env.reset(seed=0)
     policies = resolve_policies(env, None)
     acc: dict[str, float] = defaultdict(float)
     loop = env.inner_loop
     compiled = loop.name == "compiled"
-    env.mocap.observe_ticks = _timed(acc, "mocap", env.mocap.observe_ticks)
+    python_book = env.bookkeeping == "python"
+    if python_book:
+        env.mocap.observe_ticks = _timed(acc, "mocap", env.mocap.observe_ticks)
     if not compiled:  # the Python loop: wrap its parts
         import mujoco
 
@@ -127,8 +133,9 @@ def tick_breakdown(scenario: str, seconds: float = 2.0, policy_hz: float = 100.0
     else:
         loop.set_profiling(True)
         loop.timings()  # zero the counters
-    env._write_observations = _timed(acc, "observation", env._write_observations)
-    env._rewards_and_infos = _timed(acc, "reward_and_infos", env._rewards_and_infos)
+    if python_book:
+        env._write_observations = _timed(acc, "observation", env._write_observations)
+        env._rewards_and_infos = _timed(acc, "reward_and_infos", env._rewards_and_infos)
     try:
         steps = int(seconds * env.config.policy_hz)
         t0 = time.perf_counter()
@@ -149,6 +156,8 @@ def tick_breakdown(scenario: str, seconds: float = 2.0, policy_hz: float = 100.0
         acc["physics"] += t["physics"]
         acc["human"] += t["human"]
         acc["loop_other"] += t["loop_other"]
+        if not python_book:
+            acc["bookkeeping"] += t["bookkeeping"]
         for name, seconds_in_wbc in t["wbc"].items():
             acc[f"wbc_{name}"] += seconds_in_wbc
     ticks = steps * env.config.substeps

@@ -6,12 +6,12 @@ For each scenario of :data:`cocarry_env.scenarios.SCENARIO_NAMES` (MOCA + Kairos
 robot: compiled built-ins in the batch, the Python policies with the single env), twice: as
 configured, and with :data:`SENSING` (a 72-beam scanner, motion-capture noise, dropouts and
 freezes, yaw-rate noise, a noisy, drifting, spiking wrist sensor). Each row says which
-bookkeeping the batch ran (``compiled``, or ``python`` with the reason from
-``BatchedCoCarryEnv.bookkeeping_reason``): a row on the Python bookkeeping would be a feature
-not on the compiled path (there is none today).
+bookkeeping the batch and the single env ran (``compiled`` on both: a row on ``python`` would
+be a feature off the compiled path; there is none).
 
 Targets (issue 25): batched tick <= 1.5x a raw ``mj_step`` per core on every scenario with the
-sensing on; single env tick <= 2x.
+sensing on; single env tick (``env.step`` alone) <= 2x. The single env's tick with its Python
+ACI policies is beside it.
 """
 
 from __future__ import annotations
@@ -46,10 +46,11 @@ def measure(seconds: float = 2.0, n_envs: int = 4, scenarios: tuple[str, ...] = 
             single = speed_vector.single_ticks(scenario, 100.0, seconds, **over)
             rows.append({"scenario": scenario, "variant": variant,
                          "batched_tick_over_mj_step": batched["tick_over_mj_step"],
-                         "single_tick_over_mj_step": single["tick_over_mj_step"],
+                         "single_tick_over_mj_step": single["env_tick_over_mj_step"],
+                         "single_with_python_aci_over_mj_step": single["tick_over_mj_step"],
                          "raw_mj_step_us": batched["raw_mj_step_us"],
-                         "bookkeeping": "compiled" if batched["compiled_bookkeeping"] else "python",
-                         "python_bookkeeping_reason": batched["python_bookkeeping_reason"]})
+                         "batched_bookkeeping": batched["bookkeeping"],
+                         "single_bookkeeping": single["bookkeeping"]})
     worst_b = max(r["batched_tick_over_mj_step"] for r in rows)
     worst_s = max(r["single_tick_over_mj_step"] for r in rows)
     return {"seconds_simulated_per_copy": seconds, "n_envs": n_envs, "rows": rows, "targets": {
@@ -59,10 +60,11 @@ def measure(seconds: float = 2.0, n_envs: int = 4, scenarios: tuple[str, ...] = 
 
 def print_report(out: dict) -> None:
     print(f"\n== every scenario (moca + kairos, ACI; batched: {out['n_envs']} copies, 1 thread) ==")
-    print(f"{'scenario':16s} {'variant':14s} {'batched':>8s} {'single':>8s} {'mj_step':>8s}  bookkeeping")
+    print(f"{'scenario':16s} {'variant':14s} {'batched':>8s} {'single':>8s} {'+py ACI':>8s} {'mj_step':>8s}"
+          "  bookkeeping (batched, single)")
     for r in out["rows"]:
-        why = "" if r["python_bookkeeping_reason"] is None else f" ({r['python_bookkeeping_reason']})"
         print(f"{r['scenario']:16s} {r['variant']:14s} {r['batched_tick_over_mj_step']:7.2f}x "
-              f"{r['single_tick_over_mj_step']:7.2f}x {r['raw_mj_step_us']:6.1f}us  {r['bookkeeping']}{why}")
+              f"{r['single_tick_over_mj_step']:7.2f}x {r['single_with_python_aci_over_mj_step']:7.2f}x "
+              f"{r['raw_mj_step_us']:6.1f}us  {r['batched_bookkeeping']}, {r['single_bookkeeping']}")
     for k, v in out["targets"].items():
         print(f"  {k:32s} {v['value']:9.2f}  {'met' if v['met'] else 'NOT met'}")

@@ -92,8 +92,7 @@ def batched_ticks(scenario: str, n_envs: int, threads: int, policy_hz: float, se
             "tick_over_mj_step": tick_us / raw, "policy_steps_per_s": steps * n_envs / wall,
             "cpp_tick_us_per_core": cpp_us, "cpp_tick_over_mj_step": cpp_us / raw,
             "python_share": 1.0 - in_cpp["t"] / wall,
-            "compiled_bookkeeping": float(batch.bookkeeping == "compiled"),
-            "python_bookkeeping_reason": batch.bookkeeping_reason}
+            "bookkeeping": batch.bookkeeping}
 
 
 def _timed(acc: dict[str, float], fn):
@@ -133,7 +132,8 @@ def infos_cost(scenario: str, n_envs: int, threads: int, steps: int) -> dict:
 
 
 def single_ticks(scenario: str, policy_hz: float, seconds: float, team: str = TEAM, **overrides) -> dict:
-    """The same for one :class:`CoCarryEnv` with the Python ACI (``env.step`` per step)."""
+    """The same for one :class:`CoCarryEnv` with the Python ACI (``env.step`` per step): the
+    tick with the policy, and the env's own (``env.step`` alone, ``env_tick_*``)."""
     from cocarry_env.envs.agents import resolve_policies
     from cocarry_env.envs.registry import make
 
@@ -142,15 +142,21 @@ def single_ticks(scenario: str, policy_hz: float, seconds: float, team: str = TE
     policies = resolve_policies(env, None)
     raw = _raw_step_us(env)
     steps = int(round(seconds * policy_hz))
+    in_step = 0.0
     t0 = time.perf_counter()
     for _ in range(steps):
         if not env.agents:
             obs, _ = env.reset()
-        obs, *_ = env.step({a: policies[a].act(obs[a]) for a in env.agents})
+        actions = {a: policies[a].act(obs[a]) for a in env.agents}
+        t1 = time.perf_counter()
+        obs, *_ = env.step(actions)
+        in_step += time.perf_counter() - t1
     wall = time.perf_counter() - t0
-    tick_us = wall / (steps * env.config.substeps) * 1e6
+    ticks = steps * env.config.substeps
+    tick_us, env_us = wall / ticks * 1e6, in_step / ticks * 1e6
     return {"ticks_per_s_per_core": 1e6 / tick_us, "tick_us_per_core": tick_us, "raw_mj_step_us": raw,
-            "tick_over_mj_step": tick_us / raw}
+            "tick_over_mj_step": tick_us / raw, "env_tick_over_mj_step": env_us / raw,
+            "bookkeeping": env.bookkeeping}
 
 
 def ppo_rate(kind: str, n_envs: int, threads: int, timesteps: int) -> float:

@@ -260,21 +260,30 @@ def test_a_mujoco_error_in_the_loop_raises_instead_of_exiting():
 
 
 @needs_build
-def test_a_failed_step_ends_the_episode_and_reset_recovers():
-    env = make("closet", team="moca,kairos", settle_time=0.2)
+@pytest.mark.parametrize("bookkeeping", ["compiled", "python"])
+def test_a_failed_step_ends_the_episode_and_reset_recovers(bookkeeping, monkeypatch):
+    env = make("closet", team="moca,kairos", settle_time=0.2, bookkeeping=bookkeeping)
     first, _ = env.reset(seed=0)
-    loop = env.inner_loop
-    real_run = loop.run
+    if bookkeeping == "python":  # the loop failing after 3 of its ticks
+        real_run = env.inner_loop.run
 
-    def failing_run(n, t, twist_mode):  # the loop failing after 3 of its ticks
-        real_run(3, t, twist_mode)
-        raise SimulationError("MuJoCo error in mj_step: (test)")
+        def failing_run(n, t, twist_mode):
+            real_run(3, t, twist_mode)
+            raise SimulationError("MuJoCo error in mj_step: (test)")
 
-    loop.run = failing_run
+        monkeypatch.setattr(env.inner_loop, "run", failing_run)
+    else:  # the one-copy runner's step failing after 3 ticks, as BatchRunner reports a copy's error
+        real_step = fast_loop.BatchRunner.step
+
+        def failing_step(self, n, times, *args):
+            real_step(self, 3, times, *args)
+            return {0: SimulationError("MuJoCo error in mj_step: (test)")}
+
+        monkeypatch.setattr(fast_loop.BatchRunner, "step", failing_step)
     with pytest.raises(SimulationError, match="test"):
         env.step({a: np.zeros(3) for a in env.agents})
     assert env.agents == [] and env.time == pytest.approx(0.003)
-    del loop.run
+    monkeypatch.undo()
     again, _ = env.reset(seed=0)
     for a in env.possible_agents:
         np.testing.assert_allclose(again[a], first[a], atol=1e-9)

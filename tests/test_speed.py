@@ -17,14 +17,16 @@ def test_speed_benchmark_reports_every_target(tmp_path):
     assert set(doc["targets"]) == {
         "rtf_1khz_physics_wbc_ge_20", "tick_le_4x_mj_step", "rtf_policy_1khz_too_ge_20",
         "tick_le_4x_mj_step_policy_1khz", "reset_le_20ms", "two_workers_ge_1.8x", "memory_le_150mb"}
+    from cocarry_env.loop import compiled as fast_loop
+
     for scenario in ("straps", "closet"):
         parts = doc["scenarios"][scenario]["tick_us"]
-        expected = {"physics", "aci", "mocap", "observation", "reward_and_infos", "total"}
+        # the step's bookkeeping is timed in C++ as one part, or in Python in its parts
+        book = {"bookkeeping"} if fast_loop.available() else {"mocap", "observation", "reward_and_infos"}
+        expected = {"physics", "aci", "total", *book}
         assert expected <= set(parts) and any(k.startswith("wbc_") for k in parts)
         assert all(v["median"] >= 0 for k, v in parts.items() if k != "step_rest")
         assert doc["scenarios"][scenario]["env_100hz"]["rtf"]["median"] > 0
-    from cocarry_env.loop import compiled as fast_loop
-
     if fast_loop.available():  # the batched env's figures (issue 17)
         batched = doc["batched"]
         assert set(batched["targets"]) == {
@@ -46,7 +48,7 @@ def test_speed_benchmark_reports_every_target(tmp_path):
 
 def test_every_scenario_table_says_which_bookkeeping_each_row_ran(tmp_path):
     """The per-scenario table (issue 25): one row per scenario and sensing variant, with the
-    batch's bookkeeping and, when it is Python's, the reason; the targets over every row."""
+    batch's and the single env's bookkeeping; the targets over every row."""
     import json
 
     import pytest
@@ -63,8 +65,10 @@ def test_every_scenario_table_says_which_bookkeeping_each_row_ran(tmp_path):
     assert [(r["scenario"], r["variant"]) for r in table["rows"]] == [
         ("straps", "as configured"), ("straps", "sensing on")]
     plain = table["rows"][0]
-    assert (plain["bookkeeping"], plain["python_bookkeeping_reason"]) == ("compiled", None)
+    assert (plain["batched_bookkeeping"], plain["single_bookkeeping"]) == ("compiled", "compiled")
     assert all(r["batched_tick_over_mj_step"] > 0 < r["single_tick_over_mj_step"] for r in table["rows"])
+    assert all(r["single_with_python_aci_over_mj_step"] > r["single_tick_over_mj_step"]
+               for r in table["rows"])
     worst = max(r["batched_tick_over_mj_step"] for r in table["rows"])
     assert table["targets"]["every_scenario_batched_le_1.5x"] == {"value": worst, "met": worst <= 1.5}
 

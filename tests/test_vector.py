@@ -89,7 +89,7 @@ def test_copies_run_the_single_envs_episodes(num_threads):
     over = {**SHORT, "randomisation": Randomisation(speed_rel=0.0)}
     n = 2
     batch = BatchedCoCarryEnv("straps", n, num_threads=num_threads, team="moca,kairos", infos=True, **over)
-    singles = [make("straps", team="moca,kairos", **over) for _ in range(n)]
+    singles = [make("straps", team="moca,kairos", bookkeeping="python", **over) for _ in range(n)]
     agents = batch.agents
     obs, info = batch.reset(seed=[11, 12])
     for k, env in enumerate(singles):
@@ -114,7 +114,7 @@ def test_same_step_autoreset_keeps_the_final_observation(bookkeeping):
     batch = BatchedCoCarryEnv("straps", 2, num_threads=1, team="moca", autoreset_mode="same_step",
                               infos=True, bookkeeping=bookkeeping, **over)
     assert batch.bookkeeping == bookkeeping
-    single = make("straps", team="moca", **over)
+    single = make("straps", team="moca", bookkeeping="python", **over)
     batch.reset(seed=4)
     single.reset(seed=4)
     a = np.full((2, 1, 3), 0.05)
@@ -308,7 +308,7 @@ def start_compiled_against(team, over):
     over = {**COMPILED, **over}
     batch = BatchedCoCarryEnv("straps", 2, num_threads=2, team=team, **over)
     assert (batch.bookkeeping, batch.bookkeeping_reason) == ("compiled", None)
-    singles = [make("straps", team=team, **over) for _ in range(2)]
+    singles = [make("straps", team=team, bookkeeping="python", **over) for _ in range(2)]
     obs, _ = batch.reset(seed=[3, 4])
     for k, env in enumerate(singles):
         np.testing.assert_allclose(obs[k], _stack(env.reset(seed=3 + k)[0], batch.agents), rtol=0, atol=1e-9)

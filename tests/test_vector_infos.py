@@ -111,7 +111,7 @@ def _pair(config, n):
     batch = BatchedCoCarryEnv(config, n, num_threads=2, autoreset_mode="same_step", infos=True)
     twin = BatchedCoCarryEnv(config, n, num_threads=1, autoreset_mode="same_step", infos="arrays")
     assert (batch.bookkeeping, twin.bookkeeping) == ("compiled", "compiled"), batch.bookkeeping_reason
-    return batch, twin, [CoCarryEnv(batch.config) for _ in range(n)]
+    return batch, twin, [CoCarryEnv(replace(batch.config, bookkeeping="python")) for _ in range(n)]
 
 
 def test_a_protective_stop_fires_in_the_compiled_bookkeeping_as_in_the_single_env():

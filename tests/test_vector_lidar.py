@@ -74,7 +74,7 @@ def test_batch_with_a_noisy_scanner_runs_the_single_envs_episodes():
     batch = BatchedCoCarryEnv("closet_pillar", 2, num_threads=2, team=TEAM, **over)
     assert (batch.bookkeeping, batch.bookkeeping_reason) == ("compiled", None)
     assert batch.config.lidar.noise_std > 0
-    singles = [make("closet_pillar", team=TEAM, **over) for _ in range(2)]
+    singles = [make("closet_pillar", team=TEAM, bookkeeping="python", **over) for _ in range(2)]
     agents = batch.agents
     obs, _ = batch.reset(seed=[5, 6])
     for k, env in enumerate(singles):
@@ -139,7 +139,7 @@ def test_scanners_on_robots_that_do_not_avoid_run_the_single_envs_episodes():
     over = {**COMPILED, "lidar": LaserConfig(rate=30.0, noise_std=0.05, n_beams=36), "max_cycles": 80}
     batch = BatchedCoCarryEnv("straps", 2, num_threads=2, team="moca,kairos", **over)
     assert batch.bookkeeping == "compiled" and all(c.avoidance is None for c in batch.envs[0].controllers)
-    singles = [make("straps", team="moca,kairos", **over) for _ in range(2)]
+    singles = [make("straps", team="moca,kairos", bookkeeping="python", **over) for _ in range(2)]
     obs, _ = batch.reset(seed=[3, 4])
     for k, env in enumerate(singles):
         np.testing.assert_allclose(obs[k], _stack(env.reset(seed=3 + k)[0], batch.agents), rtol=0, atol=1e-9)

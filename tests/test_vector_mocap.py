@@ -10,7 +10,7 @@ from test_vector import COMPILED, _run_against, _stack
 
 from cocarry_env.envs.actions import OMEGA_D_LIMIT, BatchedLearnerActions
 from cocarry_env.envs.batched import BatchedCoCarryEnv
-from cocarry_env.envs.batched import _book as batched_book
+from cocarry_env.envs.book import episode_book as batched_book
 from cocarry_env.envs.registry import make
 from cocarry_env.errors import ActionError
 from cocarry_env.loop import compiled as fast_loop
@@ -40,7 +40,7 @@ def _check_episodes(scenario, team, over, *, actions=None, options=None, bookkee
     reset, an episode, the next-step autoreset through it, and a second episode."""
     batch = BatchedCoCarryEnv(scenario, 2, num_threads=2, team=team, bookkeeping=bookkeeping, **over)
     assert batch.bookkeeping == bookkeeping
-    singles = [make(scenario, team=team, **over) for _ in range(2)]
+    singles = [make(scenario, team=team, bookkeeping="python", **over) for _ in range(2)]
     obs, _ = batch.reset(seed=[5, 6], options=options)
     for k, env in enumerate(singles):
         o, _ = env.reset(seed=5 + k, options=options)
@@ -101,20 +101,35 @@ def test_the_batch_runs_the_angular_extension(scenario, team, mocap, bookkeeping
     assert np.abs(tau).max() > 1e-2  # the entries compared above are live, not zeros [N m]
 
 
-def test_a_dropout_scheduled_before_the_book_is_taken_runs_compiled():
-    """Scripted faults (MotionCapture.schedule_dropout, freeze) in the windows the Book takes:
-    a copy whose book is taken again after scheduling runs the single env's episode."""
-    over = {**COMPILED, "mocap": MocapConfig()}  # no random draws: taking the book again draws nothing
+def test_faults_scheduled_after_the_reset_reach_the_compiled_bookkeeping():
+    """Scripted faults (MotionCapture.schedule_dropout, freeze) scheduled on a copy's motion
+    capture after its reset, some after its first steps: the batch runs the Python reference's
+    episode, and the copy's ``mocap`` then reads what the compiled one delivered."""
+    over = {**COMPILED, "mocap": MocapConfig(latency=0.03, rate=60.0)}
     batch = BatchedCoCarryEnv("straps", 1, num_threads=1, team="moca", **over)
-    single = make("straps", team="moca", **over)
+    single = make("straps", team="moca", bookkeeping="python", **over)
     batch.reset(seed=0)
     single.reset(seed=0)
     for m in (batch.envs[0].mocap, single.mocap):
         m.schedule_dropout(0.3, 0.25)
         m.freeze(0.8, 0.3)
-        m.freeze(0.9, 0.5)  # overlapping scripted windows
-    batch.envs[0].inner_loop.set_book(batched_book(batch.envs[0]))
-    _run_against(batch, [single])
+    for _ in range(5):  # 50 ms in, then one more of each, overlapping
+        batch.step(np.zeros((1, 1, 3)))
+        single.step({single.agents[0]: np.zeros(3)})
+    for m in (batch.envs[0].mocap, single.mocap):
+        m.freeze(0.9, 0.5)
+        m.schedule_dropout(1.5, 0.2)
+    mocaps = []
+    for k in range(150):
+        obs, *_ = batch.step(np.zeros((1, 1, 3)))
+        single_obs, *_ = single.step({single.agents[0]: np.zeros(3)})
+        np.testing.assert_allclose(obs[0, 0], single_obs[single.possible_agents[0]], atol=1e-9)
+        if k in (35, 95, 155 - 6):  # in the first dropout, the freezes, the second dropout
+            mocaps.append([(m.age, m.sample_time, m.fresh, *m.reported_velocity)
+                           for m in (batch.envs[0].mocap, single.mocap)])
+    for compiled, python in mocaps:
+        np.testing.assert_allclose(compiled, python, atol=1e-9)
+    assert max(python[0] for _, python in mocaps) > 0.1  # a dropout's stale sample was read [s]
 
 
 def test_the_angular_batch_refuses_translational_actions_and_learners():

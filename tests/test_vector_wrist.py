@@ -71,7 +71,7 @@ def test_compiled_wrist_faults_and_turns_run_the_single_envs_episodes(team, over
 def test_the_wrist_noise_reset_option_runs_compiled():
     """``wrist_noise_std`` as a reset option (once refused by the compiled bookkeeping)."""
     batch = BatchedCoCarryEnv("straps", 1, num_threads=1, team="moca", **COMPILED)
-    single = make("straps", team="moca", **COMPILED)
+    single = make("straps", team="moca", bookkeeping="python", **COMPILED)
     obs, _ = batch.reset(seed=5, options={"wrist_noise_std": 2.0})
     np.testing.assert_allclose(obs[0], _stack(single.reset(seed=5, options={"wrist_noise_std": 2.0})[0],
                                               batch.agents), rtol=0, atol=1e-9)
@@ -106,7 +106,7 @@ def test_compiled_state_replays_what_measure_draws():
 def test_the_wrist_counts_and_the_turn_refuse_what_cannot_be():
     """wrist_state() before the first reset refuses; a book that turns the offsets in a scene
     without the torso's yaw joint is refused by the loop, naming it."""
-    from cocarry_env.envs.batched import _book
+    from cocarry_env.envs.book import episode_book
     from cocarry_env.errors import ActionError
 
     batch = BatchedCoCarryEnv("straps", 1, num_threads=1, team="moca", **COMPILED)
@@ -116,4 +116,4 @@ def test_the_wrist_counts_and_the_turn_refuse_what_cannot_be():
     assert batch.wrist_state()["samples"].tolist() == [[1]]  # the reset's sample
     env = batch.envs[0]
     with pytest.raises(ValueError, match="turns without the torso's yaw joint"):
-        env.inner_loop.set_book({**_book(env), "turns": True})
+        env.inner_loop.set_book({**episode_book(env), "turns": True})

@@ -31,13 +31,14 @@ from cocarry_env.world.softhand import GraspConfig
 from cocarry_env.world.traction import BaseConfig
 from controllers.stack import ControlConfig
 
-__all__ = ["ACTION_MODES", "BACKENDS", "ROBOT_TYPES", "BaseConfig", "BoxConfig", "ClosetConfig",
-           "ControlConfig", "EnvConfig", "GraspConfig", "HumanConfig", "MocapConfig", "PathConfig",
-           "Randomisation", "RewardConfig",
+__all__ = ["ACTION_MODES", "BACKENDS", "BOOKKEEPINGS", "ROBOT_TYPES", "BaseConfig", "BoxConfig",
+           "ClosetConfig", "ControlConfig", "EnvConfig", "GraspConfig", "HumanConfig", "MocapConfig",
+           "PathConfig", "Randomisation", "RewardConfig",
            "SceneConfig", "WristSensorConfig", "parse_team"]
 
 ACTION_MODES: tuple[str, ...] = ("twist", "joint", "twist_angular")
 BACKENDS: tuple[str, ...] = ("auto", "compiled", "python")
+BOOKKEEPINGS: tuple[str, ...] = ("auto", "compiled", "python")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -129,6 +130,11 @@ class EnvConfig:
             ``mj_step``): ``"compiled"`` (C++, :mod:`cocarry_env.loop.compiled`), ``"python"``
             (the readable reference; same numbers to round-off, ~5x slower) or ``"auto"``
             (compiled when it was built at install, else Python with a warning).
+        bookkeeping: who runs a policy step's bookkeeping after the ticks (the sensor models,
+            observations, reward, termination, infos): ``"compiled"`` (C++, ``_fast_loop.cpp``'s
+            Book, in the same call as the ticks: the production path; needs the compiled
+            loop), ``"python"`` (the env's Python code: the reference the compiled one is
+            tested against, at 1e-9) or ``"auto"`` (compiled on the compiled loop, else Python).
         randomisation: a :class:`cocarry_env.task.randomization.Randomisation` that every reset
             draws from its seed (pace, mass, slack, motion-capture noise); a dict of its
             fields or True (the default spread) are accepted; None (default) runs the
@@ -157,6 +163,7 @@ class EnvConfig:
     controllers: tuple[tuple[str, ControlConfig], ...] = ()
     lidar: LaserConfig | None = None
     backend: str = "auto"
+    bookkeeping: str = "auto"
     randomisation: Randomisation | None = None
     max_cycles: int | None = None
     hardware: str | HardwareProfile = DEFAULT_PROFILE
@@ -182,6 +189,12 @@ class EnvConfig:
         if self.backend not in BACKENDS:
             raise UnknownNameError(
                 f"EnvConfig.backend {self.backend!r} is unknown; valid: {', '.join(BACKENDS)}")
+        if self.bookkeeping not in BOOKKEEPINGS:
+            raise UnknownNameError(f"EnvConfig.bookkeeping {self.bookkeeping!r} is unknown; valid: "
+                                   f"{', '.join(BOOKKEEPINGS)}")
+        if self.bookkeeping == "compiled" and self.backend == "python":
+            raise ConfigError("EnvConfig.bookkeeping='compiled' runs in the compiled loop, "
+                              "which backend='python' does not use")
         non_negative("EnvConfig", "settle_time", self.settle_time)
         positive("EnvConfig", "drop_height", self.drop_height)
         non_negative("EnvConfig", "end_hold", self.end_hold)

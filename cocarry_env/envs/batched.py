@@ -20,11 +20,11 @@ runs in C++ with the GIL released, over ``num_threads`` worker threads
   parts, and with infos on the infos' arrays: Eq. 1 on each wrist, the limit counts, the
   sensing buffers (``book_safety.hpp``)) in one dispatch, ``_fast_loop.cpp``'s Book, checked
   against the Python code it mirrors; then, in Python, the infos' contacts, obstacle
-  clearances and path labels (:meth:`StepInfos.measure_compiled`). The copies' Python sensor
-  models, ``safety`` monitors, admittance filters, limit and contact counters,
-  ``observation_rows`` and ``robots[i].state`` are then not kept between resets (the wrist
-  sensors' counts are the Book's: :meth:`BatchedCoCarryEnv.wrist_state`; the scanners' ranges,
-  origin, beams and schedule are kept: the C++ scan writes them in place).
+  clearances and path labels (:meth:`StepInfos.measure_compiled`). This is what a single
+  :class:`CoCarryEnv` runs (``EnvConfig.bookkeeping``: a single env is a batch of one), so each
+  copy's ``mocap`` and ``safety`` give the Book's state when read, its robots' ``state`` the
+  step's kinematics, and the wrist counts are the Book's (:meth:`BatchedCoCarryEnv.wrist_state`);
+  only the copies' ``observation_rows`` are not kept (the batch's arrays are).
 - ``"python"`` (asked for with ``bookkeeping="python"``: the reference the compiled one is
   tested against): the ticks, then the loop's sensing, in C++; then in Python, per copy, the
   bookkeeping :meth:`CoCarryEnv.step` runs (the same code, through the env's public step
@@ -72,8 +72,8 @@ compiled loop), and rendering. Base obstacle avoidance runs in the compiled loop
 batch with the compiled bookkeeping refuses (ConfigError at the reset) reset options that bring
 what it does not model: none today (a ``mocap`` option, faults and noise included, and
 ``wrist_noise_std`` are taken). Faults scheduled on a copy's ``mocap`` after its reset
-(``schedule_dropout``, ``freeze``) reach only the Python bookkeeping: the compiled one takes the
-episode's fault windows at the reset (:meth:`MotionCapture.fault_windows`).
+(``schedule_dropout``, ``freeze``) reach the compiled bookkeeping at the next step
+(:meth:`CoCarryEnv.prepare_book_step`).
 """
 
 from __future__ import annotations
@@ -106,29 +106,6 @@ AUTORESET_MODES: tuple[str, ...] = ("next_step", "same_step", "disabled")
 _CODES = (None, None, "object_dropped", "physics_diverged", "protective_stop")  # BatchRunner.step's codes
 INFO_FORMS: tuple[object, ...] = (False, True, "dicts", "arrays")
 BOOKKEEPINGS: tuple[str, ...] = ("compiled", "python")
-# BatchedCoCarryEnv.wrist_state's entries (WristSensor's attributes): counts, then norms [N].
-_WRIST_COUNTS = ("samples", "saturated_samples", "saturated_axis_samples", "spikes")
-_WRIST_MAGNITUDES = ("drift_magnitude", "max_drift_magnitude")
-
-
-def _book(env: CoCarryEnv, info_rows: dict[str, np.ndarray] | None = None) -> dict[str, Any]:
-    """A copy's constants and episode state for the compiled bookkeeping (after its reset); with
-    ``info_rows`` (its rows of the batch's :class:`InfoArrays`) also its step infos."""
-    m, duration = env.mocap, env.task.episode_len
-    mocap = {**m.ring_state(), "draws": m.noise_draws(duration), "yaw_draws": m.yaw_noise_draws(duration),
-             "faults": m.fault_windows(duration)}
-    torque = ([{"row": i, **io.wrist_torque_constants()} for i, io in enumerate(env.robots)]
-              if env.angular else None)
-    writer = env.observation_writer
-    book = {**env.task.compiled_book(env.data, env.object_body, mocap, env.wrist_faults.saturation, torque),
-            **writer.compiled_book(duration)}
-    lidar = writer.compiled_lidar(env.controllers, duration - env.time)
-    if lidar is not None:  # the scanners (book_lidar.hpp), on their own buffers and noise draws
-        book["lidar"] = lidar
-    book["safety"] = env.safety.compiled_book(on=info_rows is not None or env.safety.protective_stop)
-    if info_rows is not None:
-        book["infos"] = env.info_builder.compiled_book(info_rows, env.dt)
-    return book
 
 
 def _default_threads(n_envs: int) -> int:
@@ -160,7 +137,7 @@ class BatchedCoCarryEnv:
 
     def __init__(self, config: EnvConfig | str = "straps", n_envs: int = 1, *, num_threads: int | None = None,
                  team: str | tuple[str, ...] = ("moca", "kairos"), autoreset_mode: str = "next_step",
-                 infos: bool | str = False, bookkeeping: str = "compiled", **overrides: Any) -> None:
+                 infos: bool | str = False, bookkeeping: str | None = None, **overrides: Any) -> None:
         if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise ConfigError(f"n_envs must be an integer >= 1, got {n_envs!r}")
         if autoreset_mode not in AUTORESET_MODES:
@@ -177,7 +154,11 @@ class BatchedCoCarryEnv:
                               f"actions (got {config.action_mode!r})")
         if config.backend == "python":
             raise ConfigError("EnvConfig.backend: the batched env steps the compiled loop, got 'python'")
-        self.config = config = dataclasses.replace(config, backend="compiled")
+        if bookkeeping is None:
+            bookkeeping = "python" if config.bookkeeping == "python" else "compiled"
+        if bookkeeping not in BOOKKEEPINGS:
+            raise ConfigError(f"bookkeeping must be one of {list(BOOKKEEPINGS)}, got {bookkeeping!r}")
+        self.config = config = dataclasses.replace(config, backend="compiled", bookkeeping=bookkeeping)
         self.n_envs = int(n_envs)
         self.envs = [CoCarryEnv(config) for _ in range(self.n_envs)]
         first = self.envs[0]
@@ -205,8 +186,6 @@ class BatchedCoCarryEnv:
         self._ended = np.zeros(self.n_envs, dtype=bool)  # ended at the last step (next_step mode)
         self._options: list[dict[str, Any] | None] = [None] * self.n_envs
         self.last_errors: dict[int, BaseException] = {}
-        if bookkeeping not in BOOKKEEPINGS:
-            raise ConfigError(f"bookkeeping must be one of {list(BOOKKEEPINGS)}, got {bookkeeping!r}")
         #: ``"compiled"``: the copies' per-step bookkeeping runs in C++ in the threaded pass (one
         #: dispatch per step); ``"python"``: each copy's CoCarryEnv code, the reference.
         self.bookkeeping = bookkeeping
@@ -217,7 +196,8 @@ class BatchedCoCarryEnv:
         self._part_keys = first.task.reward_terms
         self._info = (InfoArrays(self.n_envs, self.n_agents, first.human.region_names) if self.return_infos
                       else None)
-        self._info_rows = [] if self._info is None else [self._info.rows(i) for i in range(self.n_envs)]
+        for i, env in enumerate(self.envs):  # each copy's Book writes its infos into the batch's rows
+            env.bind_book_rows(None if self._info is None else self._info.rows(i))
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | Sequence[int | None] | None = None,
@@ -266,10 +246,8 @@ class BatchedCoCarryEnv:
         self._options[i] = options
         self._obs[i] = env.observation_rows
         self._clip_counts[i] = 0
-        if self._info is not None:  # the compiled step counts on from the reset's infos
+        if self._info is not None and self.bookkeeping == "python":  # (a compiled copy writes its own)
             self._info.write_dicts(i, [infos[a] for a in self.agents])
-        if self.bookkeeping == "compiled":
-            env.inner_loop.set_book(_book(env, self._info_rows[i] if self._info is not None else None))
         self._times[i] = env.time
         self._running[i] = True
         return [infos[a] for a in self.agents] if self.return_infos else None
@@ -411,6 +389,8 @@ class BatchedCoCarryEnv:
         active = self._running & ~self._ended
         clipped = np.clip(a, -self.action_bound, self.action_bound)
         self._clip_counts += (clipped != a).any(axis=2) & active[:, None]
+        for i in np.flatnonzero(active):
+            self.envs[i].prepare_book_step()
         rewards, parts, codes = self._rewards, self._parts, self._codes
         rewards.fill(0.0)
         parts.fill(0.0)
@@ -458,7 +438,7 @@ class BatchedCoCarryEnv:
         for i in np.flatnonzero(active):
             env = self.envs[i]
             if i not in errors:  # a copy whose ticks raised reports what its rows last held
-                env.info_builder.measure_compiled(self._info_rows[i], float(self._times[i]),
+                env.info_builder.measure_compiled(self._info.rows(i), float(self._times[i]),
                                                   sensed=codes[i] != 3)
             if self.info_form == "dicts":
                 extra = {k: v[i] for k, v in parts.items()}
@@ -504,20 +484,8 @@ class BatchedCoCarryEnv:
         """
         if not self._was_reset:
             raise ActionError("wrist_state() called before the first reset()")
-        shape = (self.n_envs, self.n_agents)
-        out = {**{k: np.zeros(shape, dtype=np.int64) for k in _WRIST_COUNTS},
-               **{k: np.zeros(shape) for k in _WRIST_MAGNITUDES}}
-        keys = (*_WRIST_COUNTS, *_WRIST_MAGNITUDES)
-        for i, env in enumerate(self.envs):
-            if self.bookkeeping == "compiled":
-                state = env.inner_loop.book_wrist_state()
-                for k in keys:
-                    out[k][i] = state[k]
-                continue
-            for j, sensor in enumerate(env.observation_writer.wrist):
-                for k in keys:
-                    out[k][i, j] = getattr(sensor, k)
-        return out
+        states = [env.wrist_state() for env in self.envs]
+        return {k: np.stack([s[k] for s in states]) for k in states[0]}
 
     @property
     def times(self) -> np.ndarray:

@@ -30,7 +30,7 @@ import numpy as np
 from cocarry_env.task.limits import LIMIT_KINDS
 from cocarry_env.world.contacts import PAIRS
 
-__all__ = ["InfoArrays"]
+__all__ = ["InfoArrays", "write_rows"]
 
 # Keys written by the compiled step (the rest: StepInfos.measure_compiled, the batch's counts).
 _FLOATS = ("time", "v_adm", "f_ee", "f_human", "f_human_regions", "p_ee", "p_h", "v_h_true",
@@ -71,12 +71,7 @@ class InfoArrays:
 
     def write_dicts(self, i: int, infos: list[dict[str, Any]]) -> None:
         """Copy ``i``'s rows from its per-agent info dicts (a reset's, or the Python bookkeeping's)."""
-        for j, info in enumerate(infos):
-            for key, a in self.arrays.items():
-                value = info[key]
-                if isinstance(value, dict):
-                    value = list(value.values())
-                a[i, j] = value
+        write_rows(self.rows(i), infos)
 
     def snapshot(self) -> dict[str, np.ndarray]:
         """A copy of every array (what a step returns)."""
@@ -100,3 +95,13 @@ class InfoArrays:
         for key, value in extra.items():
             columns[key] = value.tolist() if isinstance(value, np.ndarray) else [value] * n
         return [{key: col[j] for key, col in columns.items()} for j in range(n)]
+
+
+def write_rows(rows: dict[str, np.ndarray], infos: list[dict[str, Any]]) -> None:
+    """One copy's rows (:meth:`InfoArrays.rows`) from its per-agent info dicts."""
+    for j, info in enumerate(infos):
+        for key, a in rows.items():
+            value = info[key]
+            if isinstance(value, dict):
+                value = list(value.values())
+            a[j] = value

@@ -24,6 +24,14 @@ or the protective stop (``termination_reason`` in infos); truncation: the human'
 The reset and its options (:mod:`~cocarry_env.envs.reset_options`), the settled start
 (:mod:`~cocarry_env.envs.settling`), the infos (:mod:`~cocarry_env.envs.infos`) and pickling
 (:mod:`~cocarry_env.envs.pickling`) each have their own module.
+
+A step's bookkeeping (``EnvConfig.bookkeeping``): on the compiled loop it runs in C++ with the
+ticks, one call per step (``_fast_loop.cpp``'s Book through a one-copy
+:class:`~cocarry_env.loop.compiled.BatchRunner`, what every copy of the batched env runs; its
+episode inputs from :func:`cocarry_env.envs.book.episode_book`); the Python code of this module
+(``take_actions``, ``finish_ticks``, ``judge_step``, the sensor models' own updates) is the
+reference it is tested against (``bookkeeping="python"``, and the Python loop's). ``mocap``,
+``safety``, :meth:`CoCarryEnv.wrist_state` and ``robots[i].state`` read the same on both.
 """
 
 from __future__ import annotations
@@ -41,6 +49,8 @@ from pettingzoo import ParallelEnv
 from cocarry_env.config.env import EnvConfig
 from cocarry_env.envs.action_check import check_actions
 from cocarry_env.envs.actions import OMEGA_D_LIMIT, V_D_LIMIT
+from cocarry_env.envs.book import episode_book
+from cocarry_env.envs.info_arrays import InfoArrays, write_rows
 from cocarry_env.envs.infos import StepInfos
 from cocarry_env.envs.observations import ObservationWriter
 from cocarry_env.envs.pickling import rebuild_env, reset_inputs
@@ -55,11 +65,11 @@ from cocarry_env.envs.reset_options import (
 from cocarry_env.envs.settling import SettledStates, reset_controller
 from cocarry_env.envs.whole_body import make_controller
 from cocarry_env.errors import ActionError, ConfigError, SimulationError
-from cocarry_env.loop.compiled import make_inner_loop
+from cocarry_env.loop.compiled import BatchRunner, make_inner_loop
 from cocarry_env.loop.reference import InnerLoop, LoopBuffers, LoopParts
 from cocarry_env.sensing.mocap import MotionCapture
 from cocarry_env.sensing.safety import HumanSafetyMonitor
-from cocarry_env.sensing.wrist import WristFaults, WristSensor
+from cocarry_env.sensing.wrist import WRIST_COUNTS, WRIST_MAGNITUDES, WristFaults, WristSensor
 from cocarry_env.task.limits import LimitCounter
 from cocarry_env.task.rules import TERMINATION_REASONS, TaskRules
 from cocarry_env.world.frames import OBJECT_PREFIX, rotate_z
@@ -75,6 +85,8 @@ RENDER_MODES = ("rgb_array", "human")
 # GPU) MuJoCo's defaults cost 0.45-0.65 s a frame at any size: the two lights' 4096 px shadow
 # maps and 4x multisampling. "fast" renders neither (about 20-25 ms a 640x480 frame there).
 RENDER_QUALITIES = ("fast", "full")
+# The compiled bookkeeping's step codes (BatchRunner.step): the termination reason of each.
+_STEP_CODES = (None, None, "object_dropped", "physics_diverged", "protective_stop")
 
 
 class CoCarryEnv(ParallelEnv):
@@ -130,7 +142,7 @@ class CoCarryEnv(ParallelEnv):
             raise ConfigError("action_mode='twist_angular' needs the human's yaw rate, measured on the line "
                               f"between two attachment points; this scene has {len(self.human.effectors)}")
         self.default_policy = "aci_rot" if self.angular else "aci"
-        self.mocap = MotionCapture(self.config.mocap, physics_dt=self.physics_dt)
+        self._mocap = MotionCapture(self.config.mocap, physics_dt=self.physics_dt)
         self._obj_body = self.model.body(self.layout.object_body).id
         # Every body of the object (one, or a chain's segments): the mass option scales them all.
         self._obj_parts = np.array([b for b in range(self.model.nbody)
@@ -164,8 +176,8 @@ class CoCarryEnv(ParallelEnv):
         self._sensing = ObservationWriter(model=self.model, data=self.data, robots=self.robots,
                                           human=self.human, buffers=b, task=self.task, angular=self.angular,
                                           dt=self.dt, admittance=self._adm, wrist=self._wrist, lidar=lidar)
-        self.safety = HumanSafetyMonitor(self.human.region_names, self.config.safety_limits,
-                                         protective_stop=self.config.protective_stop)
+        self._safety = HumanSafetyMonitor(self.human.region_names, self.config.safety_limits,
+                                          protective_stop=self.config.protective_stop)
         self._act_idx = [np.concatenate([io.ctrl_base_idx, io.ctrl_arm_idx]) for io in self.robots]
         # One space per agent (each has its own sampling stream, as Gymnasium's spaces do).
         self._obs_spaces = {a: spaces.Box(self.task.obs_low, self.task.obs_high, dtype=np.float64)
@@ -193,20 +205,41 @@ class CoCarryEnv(ParallelEnv):
         self._limits = LimitCounter(self.model, self.robots, self._act_idx)  # infos["limit_violations"]
         self._infos = StepInfos(model=self.model, data=self.data, layout=self.layout, robots=self.robots,
                                 human=self.human, buffers=b, task=self.task, limits=self._limits,
-                                safety=self.safety, actions_clipped=self._clipped, admittance=self._adm,
+                                safety=self._safety, actions_clipped=self._clipped, admittance=self._adm,
                                 wrist=self._wrist)
         self._contacts = self._infos.contacts
         # Views into MjData read every policy step (MjData's arrays never move).
         self._warning_numbers = self.data.warning.number
         self._qacc = self.data.qacc
         self._needs_full_reset = False
+        # The compiled bookkeeping's step (a batch of one): its arrays, this env's info rows
+        # (a batch binds its own: bind_book_rows), and what the Python models lag behind.
+        width = len(self._act_spaces[self.possible_agents[0]].low) if self.angular else 3
+        self._book_infos = InfoArrays(1, n, self.human.region_names)
+        self._book_rows: dict[str, np.ndarray] | None = self._book_infos.rows(0)
+        self._book_arrays = (np.zeros(1), np.ones(1, dtype=bool), np.zeros((1, n, width)),
+                             self._obs.reshape(1, n, self.obs_size), np.zeros((1, n)), np.zeros((1, 3, n)),
+                             np.zeros(1, dtype=np.int32))
+        self._book_faults = 0  # the motion capture's schedule_changes the Book has
+        self._mocap_behind = self._safety_behind = False
+        self._runner: BatchRunner | None = None
         self._loop = self._make_loop()
 
     def _make_loop(self) -> InnerLoop:
-        """The inner loop ``config.backend`` asks for, over this env's current parts."""
+        """The inner loop ``config.backend`` asks for, over this env's current parts (and
+        :attr:`bookkeeping` for it)."""
         parts = LoopParts(self.model, self.data, self.physics_dt, tuple(self.robots), tuple(self.controllers),
                           tuple(self.possible_agents), self.human, self._buffers, self.angular)
-        return make_inner_loop(self.config.backend, parts)
+        loop = make_inner_loop(self.config.backend, parts)
+        asked = self.config.bookkeeping
+        if asked == "compiled" and loop.name != "compiled":
+            raise ConfigError(f"EnvConfig.bookkeeping='compiled' needs the compiled inner loop; this env "
+                              f"runs the {loop.name} one (backend={self.config.backend!r})")
+        #: ``"compiled"`` (the step's bookkeeping in C++, ``_fast_loop.cpp``'s Book: the production
+        #: path) or ``"python"`` (this module's code, the reference): ``EnvConfig.bookkeeping``.
+        self.bookkeeping = "compiled" if loop.name == "compiled" and asked != "python" else "python"
+        self._runner = None
+        return loop
 
     def _sync_loop(self) -> None:
         """Rebuild the inner loop if its controllers were replaced; give it a new human path."""
@@ -286,6 +319,7 @@ class CoCarryEnv(ParallelEnv):
             self.np_random, _ = seeding.np_random(int(seed))
             self._draw_rng = np.random.default_rng((int(seed), _DRAW_STREAM))
         self._episode_inputs = None
+        self._mocap_behind = self._safety_behind = False  # the models start the episode afresh
         inputs = reset_inputs(seed, options, self.np_random, self._draw_rng)
         merged, self.randomisation_params = draw_options(self.config, seed, self._draw_rng,
                                                          {} if options is None else options)
@@ -311,10 +345,10 @@ class CoCarryEnv(ParallelEnv):
             self._adm[i].reset()
         self._loop.read_sensors()
         self.human.attachment_line(self.data, self._buffers.yaw_line)  # the yaw rate starts from here
-        self.mocap.reset(self.np_random, t0=0.0, v0=self._v_h)  # the settled human does not turn
+        self._mocap.reset(self.np_random, t0=0.0, v0=self._v_h)  # the settled human does not turn
         for sensor in self._wrist:
             sensor.reset(self.np_random)
-        self.safety.reset()
+        self._safety.reset()
         self._sensing.start_episode(self.np_random)
         self._obj_p0 = self.data.xpos[self._obj_body].copy()
         self.task.start_episode([io.state.p_world_ee - self._p_h for io in self.robots], self._obj_p0[2],
@@ -324,6 +358,11 @@ class CoCarryEnv(ParallelEnv):
         self._write_observations()
         self._episode_inputs = inputs
         infos = {a: self._infos.agent_info(i, self.time, {}) for i, a in enumerate(self.agents)}
+        if self.bookkeeping == "compiled":  # the Book continues from here, its infos from these
+            if self._book_rows is not None:
+                write_rows(self._book_rows, list(infos.values()))
+            self._loop.set_book(episode_book(self, self._book_rows))
+            self._book_faults = self._mocap.schedule_changes
         return self._observations(), infos
 
     def _apply_options(self, options: dict[str, Any]) -> None:
@@ -332,8 +371,8 @@ class CoCarryEnv(ParallelEnv):
         opts = read_options(options, config=self.config, rig=self.rig, valid=self.reset_options,
                             model=self.model, data=self.data, nominal=self._nominal,
                             obj_parts=self._obj_parts, nominal_noise=self._nominal_faults.noise_std)
-        if opts.mocap is not self.mocap.config:
-            self.mocap = MotionCapture(opts.mocap, physics_dt=self.physics_dt)
+        if opts.mocap is not self._mocap.config:
+            self._mocap = MotionCapture(opts.mocap, physics_dt=self.physics_dt)
         # A plan is kept while its config is; a led plan (written as the episode runs) is new
         # every episode.
         if opts.path is not self.human.path.config or getattr(self.human.path, "written_online", False):
@@ -350,7 +389,10 @@ class CoCarryEnv(ParallelEnv):
     def step(self, actions: dict[str, np.ndarray]):
         if not self.agents:
             raise ActionError("step() called on a finished episode; call reset() first")
-        self.take_actions(check_actions(actions, self.agents, self._act_spaces))
+        checked = check_actions(actions, self.agents, self._act_spaces)
+        if self.bookkeeping == "compiled":
+            return self._step_compiled(checked)
+        self.take_actions(checked)
         try:
             time = self._loop.run(self._n_sub, self.time, self.config.action_mode != "joint")
         except BaseException as exc:
@@ -369,16 +411,81 @@ class CoCarryEnv(ParallelEnv):
             self.agents = []
         return obs, rewards, terms, truncs, infos
 
+    def _step_compiled(self, checked: list[tuple[np.ndarray, bool]]):
+        """:meth:`step` on the compiled bookkeeping: the ticks and the whole bookkeeping in one
+        C++ call (``BatchRunner.step`` over this env alone), then the infos' contacts,
+        clearances and path label (:meth:`StepInfos.measure_compiled`)."""
+        rows = self._book_rows
+        if rows is None:
+            raise ActionError("this env is a copy of a BatchedCoCarryEnv without infos: the batch steps it")
+        self._record_actions(checked)
+        time, active, actions, obs, rewards, parts, codes = self._book_arrays
+        twist = self.config.action_mode != "joint"
+        for i, (clipped, _) in enumerate(checked):
+            if twist:
+                actions[0, i] = clipped
+            else:  # the actuator commands go straight to MuJoCo; v_d is 0
+                io = self.robots[i]
+                io.set_base_velocity(self.data, clipped[:3])
+                io.set_arm_command(self.data, clipped[3:])
+        self.prepare_book_step()
+        if self._runner is None:
+            self._runner = BatchRunner([self._loop], 1)
+        time[0] = self.time
+        errors = self._runner.step(self._n_sub, time, active, actions, obs, rewards, parts, codes, twist)
+        if errors:
+            self.fail_step(errors[0], float(time[0]))
+        self.time = float(time[0])
+        code = int(codes[0])
+        reason = _STEP_CODES[code]
+        if code != 3:  # the robots' dynamics terms too (the Book's pass is kinematics only)
+            self._loop.read_states()
+        rows["actions_clipped"][:] = self._clipped
+        self._infos.measure_compiled(rows, self.time, sensed=code != 3)
+        extra: dict[str, Any] = {k: parts[0, j] for j, k in enumerate(self.task.reward_terms)}
+        extra["termination_reason"] = reason
+        infos = self._book_infos.dicts(0, self.human.path.label_names, extra)
+        agents = self.agents
+        out_rewards = {a: float(rewards[0, i]) for i, a in enumerate(agents)}
+        out_infos = dict(zip(agents, infos, strict=True))
+        done = code != 0
+        terms = {a: code >= 2 for a in agents}
+        truncs = {a: code == 1 for a in agents}
+        obs_out = self._observations()
+        if done:
+            self.agents = []
+        return obs_out, out_rewards, terms, truncs, out_infos
+
+    def prepare_book_step(self) -> None:
+        """Before a step on the compiled bookkeeping (this env's, or its batch's): hand the Book
+        the motion capture's scripted faults if some were scheduled since
+        (:meth:`MotionCapture.schedule_dropout`, :meth:`MotionCapture.freeze` after the reset),
+        and take ``mocap``'s and ``safety``'s state from the Book when they are next read."""
+        if self._mocap.schedule_changes != self._book_faults:
+            self._loop.set_book_scripted_faults(*self._mocap.scripted_windows())
+            self._book_faults = self._mocap.schedule_changes
+        self._mocap_behind = self._safety_behind = True
+
+    def bind_book_rows(self, rows: dict[str, np.ndarray] | None) -> None:
+        """The info rows the compiled bookkeeping writes from the next reset on (a batch's rows
+        for this copy, :meth:`InfoArrays.rows`; None: no infos, for a batch without them,
+        whose copies are then stepped only by the batch)."""
+        self._book_rows = rows
+
     # The step in parts (what step() runs, public for the batched env's Python bookkeeping,
     # which runs the ticks and the loop's sensing of many copies itself).
+    def _record_actions(self, checked: list[tuple[np.ndarray, bool]]) -> None:
+        if self._episode_inputs is not None:
+            self._episode_inputs["actions"].append([c for c, _ in checked])
+        for i, (_, was_clipped) in enumerate(checked):
+            self._clipped[i] += was_clipped
+
     def take_actions(self, checked: list[tuple[np.ndarray, bool]]) -> None:
         """Take valid, clipped actions (one per robot, with whether each was clipped;
         :func:`cocarry_env.envs.action_check.check_actions` makes them)."""
-        if self._episode_inputs is not None:
-            self._episode_inputs["actions"].append([c for c, _ in checked])
+        self._record_actions(checked)
         self.task.remember_actions(self._v_d)
-        for i, (clipped, was_clipped) in enumerate(checked):
-            self._clipped[i] += was_clipped
+        for i, (clipped, _) in enumerate(checked):
             if self.config.action_mode == "twist":
                 self._v_d[i] = clipped
             elif self.angular:
@@ -410,7 +517,7 @@ class CoCarryEnv(ParallelEnv):
         """After a policy step's ticks, which reached ``time`` [s]: the motion capture sees
         them, and ``"physics_diverged"`` if the physics diverged (else None)."""
         self.time = time
-        self.mocap.observe_ticks(self._buffers.tick_times, self._buffers.tick_v_h,
+        self._mocap.observe_ticks(self._buffers.tick_times, self._buffers.tick_v_h,
                                  self._buffers.tick_yaw_rate if self.angular else None)
         return "physics_diverged" if self.task.diverged(self._warning_numbers, self._qacc) else None
 
@@ -426,8 +533,8 @@ class CoCarryEnv(ParallelEnv):
         plan_z = self.human.path.position(self.time, out=self._plan_offset)[2]
         if self.task.object_dropped(self.data.xpos[self._obj_body, 2], plan_z):
             return "object_dropped"
-        if ((infos or self.safety.protective_stop)
-                and self.safety.update(self.time, self._f_regions_total).stop_requested):
+        if ((infos or self._safety.protective_stop)
+                and self._safety.update(self.time, self._f_regions_total).stop_requested):
             self._v_d[:] = 0.0  # robots commanded to hold still
             self._omega_d[:] = 0.0
             return "protective_stop"
@@ -453,7 +560,7 @@ class CoCarryEnv(ParallelEnv):
         """The observations from the loop's sensing (``read_sensors``, ``read_states``: the
         caller runs them first; :class:`cocarry_env.envs.observations.ObservationWriter`); and
         (``count_contacts``) the contacts per pair class the infos report."""
-        self._sensing.write(self._obs, self.mocap, self.time, self.controllers)
+        self._sensing.write(self._obs, self._mocap, self.time, self.controllers)
         if count_contacts:
             self._contacts.count(self.data)
 
@@ -552,6 +659,40 @@ class CoCarryEnv(ParallelEnv):
         return self._n_sub
 
     @property
+    def mocap(self) -> MotionCapture:
+        """The motion capture model of this episode: schedule its faults here
+        (:meth:`MotionCapture.schedule_dropout`, :meth:`MotionCapture.freeze`, also after the
+        reset). On the compiled bookkeeping its readouts (``reported_velocity``, ``age``,
+        ``fresh``, ...) are the bookkeeping's, taken when this property is read."""
+        if self._mocap_behind:
+            self._mocap.adopt_readout(self._loop.book_mocap_state())
+            self._mocap_behind = False
+        return self._mocap
+
+    @property
+    def safety(self) -> HumanSafetyMonitor:
+        """The human-safety monitor of this env (:class:`cocarry_env.sensing.safety.HumanSafetyMonitor`:
+        peaks, events, the stop request since the reset). On the compiled bookkeeping its state
+        is the bookkeeping's, taken when this property is read (its ``status`` is then None)."""
+        if self._safety_behind:
+            self._safety.adopt_book_state(self._loop.book_safety_state())
+            self._safety_behind = False
+        return self._safety
+
+    def wrist_state(self) -> dict[str, np.ndarray]:
+        """Every robot's wrist sensor counts in this episode, (n_robots,) each: ``samples``,
+        ``saturated_samples``, ``saturated_axis_samples``, ``spikes`` (int64) and
+        ``drift_magnitude``, ``max_drift_magnitude`` [N]
+        (:class:`cocarry_env.sensing.wrist.WristSensor`'s attributes of the same names), from
+        the compiled bookkeeping's sensors (``CompiledLoop.book_wrist_state``) or the Python ones."""
+        if self.bookkeeping == "compiled" and self._episode_inputs is not None:
+            state = self._loop.book_wrist_state()
+        else:
+            state = {k: [getattr(w, k) for w in self._wrist] for k in (*WRIST_COUNTS, *WRIST_MAGNITUDES)}
+        return {k: np.array(state[k], dtype=np.int64 if k in WRIST_COUNTS else float)
+                for k in (*WRIST_COUNTS, *WRIST_MAGNITUDES)}
+
+    @property
     def wrist_faults(self) -> WristFaults:
         """The wrist sensors' model in this episode (``EnvConfig.wrist_faults`` or
         ``wrist_sensor``'s, with a ``wrist_noise_std`` reset option applied)."""
@@ -560,7 +701,9 @@ class CoCarryEnv(ParallelEnv):
     @property
     def observation_writer(self) -> ObservationWriter:
         """The writer of this env's observation rows from the loop's sensing (its wrist sensors,
-        the torso's heading at the reset, each robot's laser scanner in its ``scanners``)."""
+        the torso's heading at the reset, each robot's laser scanner in its ``scanners``). On the
+        compiled bookkeeping its wrist sensors hold the reset's state only: the episode's counts
+        are :meth:`wrist_state`'s."""
         return self._sensing
 
     @property

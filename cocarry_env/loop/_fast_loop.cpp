@@ -570,6 +570,7 @@ class FastLoop {
     out["physics"] = t_physics_;
     out["human"] = t_human_;
     out["loop_other"] = t_other_;
+    out["bookkeeping"] = t_book_;
     py::dict wbc;
     for (auto& r : robots_) {
       wbc[py::str(r.terms.name)] = r.wbc_seconds;
@@ -577,7 +578,7 @@ class FastLoop {
     }
     out["wbc"] = wbc;
     ticks_ = 0;
-    t_physics_ = t_human_ = t_other_ = 0.0;
+    t_physics_ = t_human_ = t_other_ = t_book_ = 0.0;
     return out;
   }
 
@@ -729,20 +730,11 @@ class FastLoop {
       read_joints(r);
       s.dynamics(true);
       for (int i = 0; i < s.nv; ++i) {
-        r.s_q[i] = s.q[i];
-        r.s_v[i] = s.v[i];
         r.s_nle[i] = s.data.nle[i];
         r.s_g[i] = s.data.g[i];
         for (int j = 0; j < s.nv; ++j) r.s_M.at(i, j) = s.data.M(i, j);
       }
-      for (int a = 0; a < 3; ++a) {
-        r.s_p[a] = s.p[a];
-        for (int b = 0; b < 3; ++b) r.s_R.at(a, b) = s.R(a, b);
-      }
-      for (int a = 0; a < 6; ++a) {
-        r.s_twist[a] = s.twist[a];
-        for (int j = 0; j < s.nv; ++j) r.s_J.at(a, j) = s.J(a, j);
-      }
+      write_kinematics(r);
     }
   }
 
@@ -821,6 +813,7 @@ class FastLoop {
         if (angular_) omega_d_[3 * i + a] = action[width * i + 3 + a];
       }
     t = run_ticks(n, t, twist_mode, times, vh);
+    const auto t_book = profile_ ? Clock::now() : Clock::time_point();
     b.mocap.observe_ticks(n, times, vh, angular_ ? yaw_out_.data : nullptr);
     const bool is_diverged = diverged();
     bool dropped = false;
@@ -859,15 +852,18 @@ class FastLoop {
                       const auto& c = b.wrist.robots[row];
                       return WristCounts{c.saturated_samples, c.spikes, c.drift_magnitude()};
                     });
+    if (profile_) t_book_ += seconds_since(t_book);
     return t;
   }
 
-  // Every robot's hand pose and twist only (no M, nle, g: the observation needs no more).
+  // Every robot's hand pose and twist only (no M, nle, g: the observation needs no more),
+  // also into its Python RobotState (q, v, pose, twist, Jacobian; its M, nle, g are left).
   void read_poses() {
     for (auto& r : robots_) {
       read_joints(r);
       r.terms.kinematics();
       r.terms.twist.noalias() = r.terms.J * r.terms.v;
+      write_kinematics(r);
     }
   }
 
@@ -879,6 +875,33 @@ class FastLoop {
   py::dict book_wrist_state() const {
     if (!book_.on) throw std::runtime_error("book_wrist_state before set_book");
     return book_.wrist.state();
+  }
+
+  // The Book's motion capture readouts (MotionCapture's t, sample_time, delivered sample, fresh).
+  py::dict book_mocap_state() const {
+    if (!book_.on) throw std::runtime_error("book_mocap_state before set_book");
+    const auto& m = book_.mocap;
+    py::dict out;
+    out["t"] = m.t;
+    out["t_delivered"] = m.t_delivered;
+    out["delivered"] = std::vector<double>(m.delivered, m.delivered + 3);
+    out["delivered_yaw"] = m.delivered[3];
+    out["fresh"] = m.fresh;
+    return out;
+  }
+
+  // The Book's safety monitor this episode (SafetyBook::state).
+  py::dict book_safety_state() const {
+    if (!book_.on) throw std::runtime_error("book_safety_state before set_book");
+    return book_.safety.state();
+  }
+
+  // The scripted dropouts and freezes, (k, 2) [s] each (MotionCapture.fault_windows'
+  // "scripted"), replacing the Book's: faults scheduled on the motion capture after the reset.
+  void set_book_scripted_faults(py::object dropouts, py::object freezes) {
+    if (!book_.on) throw std::runtime_error("set_book_scripted_faults before set_book");
+    book_.mocap.dropouts.set_scripted(dropouts);
+    book_.mocap.freezes.set_scripted(freezes);
   }
 
   // The time after the last completed tick of the last run (also when it raised).
@@ -1106,6 +1129,23 @@ class FastLoop {
     }
   }
 
+  // The robot's joints, hand pose, twist and Jacobian into its Python RobotState.
+  void write_kinematics(Robot& r) {
+    const auto& s = r.terms;
+    for (int i = 0; i < s.nv; ++i) {
+      r.s_q[i] = s.q[i];
+      r.s_v[i] = s.v[i];
+    }
+    for (int a = 0; a < 3; ++a) {
+      r.s_p[a] = s.p[a];
+      for (int b = 0; b < 3; ++b) r.s_R.at(a, b) = s.R(a, b);
+    }
+    for (int a = 0; a < 6; ++a) {
+      r.s_twist[a] = s.twist[a];
+      for (int j = 0; j < s.nv; ++j) r.s_J.at(a, j) = s.J(a, j);
+    }
+  }
+
   // One robot's whole-body controller on this tick: MuJoCo state in, actuator commands out.
   void robot_tick(Robot& r) {
     auto& s = r.terms;
@@ -1288,7 +1328,7 @@ class FastLoop {
   bool profile_ = false;
   bool handler_held_ = false;
   long long ticks_ = 0;
-  double t_physics_ = 0.0, t_human_ = 0.0, t_other_ = 0.0;
+  double t_physics_ = 0.0, t_human_ = 0.0, t_other_ = 0.0, t_book_ = 0.0;
   Buffer site_xpos_, site_xmat_, sensordata_, actuator_force_, hold_;
   Buffer p_h_, v_h_, f_human_, f_regions_, f_regions_total_, f_ee_;
   std::vector<int> eff_site_, eff_act_;
@@ -1325,6 +1365,7 @@ class WorkerPool {
     {
       std::lock_guard<std::mutex> lock(mu_);
       stop_ = true;
+      stop_flag_ = true;
     }
     start_.notify_all();
     for (auto& th : threads_) th.join();
@@ -1340,36 +1381,57 @@ class WorkerPool {
         std::lock_guard<std::mutex> lock(mu_);
         job_ = &job;
         open_ = true;
-        ++generation_;
+        generation_.fetch_add(1, std::memory_order_release);
       }
       start_.notify_all();
     }
     job();
     if (threads_.empty()) return;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      open_ = false;  // late workers stay out; wait for those that joined
+    }
+    spin_until([this] { return active_.load(std::memory_order_acquire) == 0; });
     std::unique_lock<std::mutex> lock(mu_);
-    open_ = false;  // late workers stay out; wait for those that joined
-    done_.wait(lock, [this] { return active_ == 0; });
+    done_.wait(lock, [this] { return active_.load() == 0; });
     job_ = nullptr;
   }
 
  private:
+  // A sleeping thread wakes tens to hundreds of microseconds after its notify on a VM: the
+  // policy steps of a batch come back to back, so the threads poll a while before they sleep
+  // (a worker that woke late would find the copies handed out already).
+  static constexpr auto kSpin = std::chrono::microseconds(2000);
+
+  template <class Ready>
+  static void spin_until(Ready&& ready) {
+    const auto t0 = std::chrono::steady_clock::now();
+    while (!ready()) {
+#if defined(__x86_64__) || defined(__i386__)
+      __builtin_ia32_pause();
+#endif
+      if (std::chrono::steady_clock::now() - t0 > kSpin) return;
+    }
+  }
+
   void work() {
     long long seen = 0;
     for (;;) {
+      spin_until([&] { return generation_.load(std::memory_order_acquire) != seen || stop_flag_.load(); });
       const std::function<void()>* job;
       {
         std::unique_lock<std::mutex> lock(mu_);
-        start_.wait(lock, [&] { return stop_ || generation_ != seen; });
+        start_.wait(lock, [&] { return stop_ || generation_.load() != seen; });
         if (stop_) return;
-        seen = generation_;
+        seen = generation_.load();
         if (!open_) continue;
-        ++active_;
+        active_.fetch_add(1);
         job = job_;
       }
       (*job)();  // the job catches its own exceptions
       {
         std::lock_guard<std::mutex> lock(mu_);
-        if (--active_ == 0) done_.notify_one();
+        if (active_.fetch_sub(1) == 1) done_.notify_one();
       }
     }
   }
@@ -1378,8 +1440,9 @@ class WorkerPool {
   std::mutex mu_;
   std::condition_variable start_, done_;
   const std::function<void()>* job_ = nullptr;
-  long long generation_ = 0;
-  int active_ = 0;
+  std::atomic<long long> generation_{0};
+  std::atomic<int> active_{0};
+  std::atomic<bool> stop_flag_{false};  // stop_, readable while spinning
   bool open_ = false;
   bool stop_ = false;
 };
@@ -1648,6 +1711,9 @@ PYBIND11_MODULE(_fast_loop, m) {
       .def("read_poses", &FastLoop::read_poses)
       .def("set_book", &FastLoop::set_book)
       .def("book_wrist_state", &FastLoop::book_wrist_state)
+      .def("book_mocap_state", &FastLoop::book_mocap_state)
+      .def("book_safety_state", &FastLoop::book_safety_state)
+      .def("set_book_scripted_faults", &FastLoop::set_book_scripted_faults)
       .def("set_sensors", &FastLoop::set_sensors)
       .def("read_sensors", &FastLoop::read_sensors)
       .def("set_profiling", &FastLoop::set_profiling)

@@ -40,6 +40,18 @@ struct FaultWindows {
     horizon = w["horizon"].cast<double>();
   }
 
+  // The scripted windows (k, 2) only, replacing these (faults scheduled after the reset).
+  void set_scripted(const py::object& a) {
+    auto rows = a.cast<py::array_t<double, py::array::c_style | py::array::forcecast>>();
+    if (rows.ndim() != 2 || rows.shape(1) != 2) throw std::invalid_argument("scripted fault windows are (k, 2)");
+    s_start.clear();
+    s_end.clear();
+    for (py::ssize_t i = 0; i < rows.shape(0); ++i) {
+      s_start.push_back(rows.at(i, 0));
+      s_end.push_back(rows.at(i, 1));
+    }
+  }
+
   // _Faults.active(t), with tt = t + tol.
   bool active(double tt) {
     while (next < start.size() && tt >= end[next]) ++next;
@@ -55,6 +67,7 @@ struct FaultWindows {
 struct MocapBook {
   static constexpr int W = 4;  // one sample: velocity (3), yaw rate (1)
   bool every_tick = false, sent_now = false;
+  bool fresh = false;  // the last observe delivered a sample (MotionCapture.fresh)
   double period = 0.0, latency = 0.0, tol = 0.0, t0 = 0.0, t = 0.0, t_delivered = 0.0;
   long long k_next = 0;
   std::vector<double> ring_t, ring_x;  // (cap,), (cap, W)
@@ -141,6 +154,7 @@ struct MocapBook {
       t = times[n - 1];
       if (yaw) yaw_true = yaw[n - 1];
       sent_now = false;
+      fresh = false;
     }
   }
 
@@ -155,6 +169,7 @@ struct MocapBook {
       k_next = static_cast<long long>(std::floor((tk + tol - t0) / period)) + 1;
       sample(tk, v);
     }
+    fresh = sent_now;  // zero latency: send delivered it already
     sent_now = false;
     const double deadline = tk + tol - latency;
     const int cap = static_cast<int>(ring_t.size());
@@ -163,6 +178,7 @@ struct MocapBook {
       t_delivered = ring_t[head];
       head = (head + 1) % cap;
       --count;
+      fresh = true;
     }
   }
 

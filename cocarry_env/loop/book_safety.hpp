@@ -46,6 +46,9 @@ struct SafetyBook {
   std::vector<double> peak, above, total_above;
   std::vector<int> kind;         // 0 none, 1 transient, 2 quasi_static, 3 invalid (VIOLATION_KINDS + 1)
   long long events = 0;
+  // Each event (HumanSafetyMonitor.events): its time [s], region index, kind, force [N].
+  std::vector<double> event_t, event_force;
+  std::vector<int> event_region, event_kind;
   bool stop = false;
 
   void set(const py::dict& d, py::ssize_t n_regions) {
@@ -64,7 +67,29 @@ struct SafetyBook {
     total_above.assign(n_regions, 0.0);
     kind.assign(n_regions, 0);
     events = 0;
+    event_t.clear();
+    event_force.clear();
+    event_region.clear();
+    event_kind.clear();
     stop = false;
+  }
+
+  // The monitor's state for HumanSafetyMonitor.adopt_book_state: the last update's time (NaN
+  // before the first), per region the peak, the time above the quasi-static limit now and in
+  // all, the kind (0 none, 1 transient, 2 quasi_static, 3 invalid), the events and the stop.
+  py::dict state() const {
+    py::dict out;
+    out["t"] = started ? t : std::nan("");
+    out["peak"] = peak;
+    out["above"] = above;
+    out["total_above"] = total_above;
+    out["kind"] = kind;
+    out["event_t"] = event_t;
+    out["event_region"] = event_region;
+    out["event_kind"] = event_kind;
+    out["event_force"] = event_force;
+    out["stop"] = stop;
+    return out;
   }
 
   // One update at time t [s] with the regions' forces f [N]; returns the stop request.
@@ -95,7 +120,13 @@ struct SafetyBook {
       }
       if (k != 0) {
         any = true;
-        if (k != kind[i]) ++events;
+        if (k != kind[i]) {
+          ++events;
+          event_t.push_back(time);
+          event_region.push_back(static_cast<int>(i));
+          event_kind.push_back(k);
+          event_force.push_back(fi);
+        }
       }
       kind[i] = k;
     }

@@ -299,6 +299,26 @@ class CompiledLoop:
             book = {**book, "lidar": {**book["lidar"], "multi_ray": multi_ray}}
         self._loop.set_book(book)
 
+    def book_mocap_state(self) -> dict:
+        """The compiled bookkeeping's motion capture readouts: its time ``t``, the delivered
+        sample's time ``t_delivered``, velocity ``delivered`` and yaw rate ``delivered_yaw``,
+        and ``fresh`` (``book_mocap.hpp``; :meth:`MotionCapture.adopt_readout` takes them).
+        Raises RuntimeError before :meth:`set_book`."""
+        return dict(self._loop.book_mocap_state())
+
+    def book_safety_state(self) -> dict:
+        """The compiled bookkeeping's safety monitor (``book_safety.hpp``'s SafetyBook:
+        :meth:`HumanSafetyMonitor.adopt_book_state` takes it). Raises RuntimeError before
+        :meth:`set_book`."""
+        return dict(self._loop.book_safety_state())
+
+    def set_book_scripted_faults(self, dropouts: np.ndarray, freezes: np.ndarray) -> None:
+        """Replace the compiled bookkeeping's scripted motion-capture dropouts and freezes, (k, 2)
+        [s] each (start, end): faults scheduled after the reset
+        (:meth:`MotionCapture.scripted_windows`)."""
+        self._loop.set_book_scripted_faults(np.asarray(dropouts, dtype=float),
+                                            np.asarray(freezes, dtype=float))
+
     def book_wrist_state(self) -> dict[str, np.ndarray]:
         """The compiled bookkeeping's wrist sensor counts in this episode, one entry per robot:
         ``samples``, ``saturated_samples``, ``saturated_axis_samples``, ``spikes`` (int64) and
@@ -367,15 +387,19 @@ class BatchRunner:
         return self._errors(self._stepper.sense(active))
 
     def step(self, n: int, times: np.ndarray, active: np.ndarray, actions: np.ndarray, obs: np.ndarray,
-             rewards: np.ndarray, parts: np.ndarray, codes: np.ndarray) -> dict[int, BaseException]:
+             rewards: np.ndarray, parts: np.ndarray, codes: np.ndarray,
+             twist_mode: bool = True) -> dict[int, BaseException]:
         """One policy step of every active copy in one C++ dispatch, ticks and bookkeeping
         (:meth:`CompiledLoop.set_book` first, at every reset): the twist actions (n_copies, n_robots,
         3), or (n_copies, n_robots, 6) ``[v_d, omega_d]`` with the angular extension, in; observations
         (n_copies, n_robots, obs_dim), rewards (n_copies, n_robots), reward parts (n_copies, 3,
         n_robots: alignment, force, smoothness) and codes (n_copies,) int32 (0 running, 1 truncated, 2
         object dropped, 3 physics diverged, 4 protective stop) out, in place. Returns the copies
-        that raised, with their errors."""
-        return self._errors(self._stepper.step(n, times, active, True, actions, obs, rewards, parts, codes))
+        that raised, with their errors. ``twist_mode=False`` (``action_mode="joint"``: the
+        actuator commands already in MjData, the actions zero) runs the ticks without the
+        whole-body controllers."""
+        return self._errors(self._stepper.step(n, times, active, twist_mode, actions, obs, rewards, parts,
+                                               codes))
 
     def _errors(self, failed: list[int]) -> dict[int, BaseException]:
         errors = {}

@@ -257,6 +257,7 @@ class MotionCapture:
         self._fresh = False
         self._sent_now = False
         self._ready = False
+        self._schedule_changes = 0  # counts scripted faults added (the compiled bookkeeping follows)
 
     # --------------------------------------------------------------------------- episode
     def reset(
@@ -328,6 +329,7 @@ class MotionCapture:
         t_start = _real("schedule_dropout", "t_start", t_start)
         duration = _positive("schedule_dropout", "duration", duration)
         self._dropouts.add(t_start, t_start + duration)
+        self._schedule_changes += 1
 
     def freeze(self, t_start: float, duration: float) -> None:
         """Stick the sensor: samples measured in ``[t_start, t_start + duration)`` arrive on
@@ -343,6 +345,30 @@ class MotionCapture:
         t_start = _real("freeze", "t_start", t_start)
         duration = _positive("freeze", "duration", duration)
         self._freezes.add(t_start, t_start + duration)
+        self._schedule_changes += 1
+
+    @property
+    def schedule_changes(self) -> int:
+        """How many faults :meth:`schedule_dropout` and :meth:`freeze` have added to this model
+        (an env on the compiled bookkeeping hands the new schedule over when it changes)."""
+        return self._schedule_changes
+
+    def scripted_windows(self) -> tuple[np.ndarray, np.ndarray]:
+        """The scripted dropouts and freezes not yet over, (k, 2) [s] each (start, end)."""
+        return tuple(np.array(f.scripted, dtype=float).reshape(-1, 2)  # type: ignore[return-value]
+                     for f in (self._dropouts, self._freezes))
+
+    def adopt_readout(self, state: dict) -> None:
+        """Take the compiled bookkeeping's readouts (``CompiledLoop.book_mocap_state``: its
+        time, the delivered sample's time, velocity and yaw rate, whether it is fresh), so
+        :attr:`reported_velocity`, :attr:`reported_yaw_rate`, :attr:`sample_time`, :attr:`age`
+        and :attr:`fresh` say what the env's observations saw. The samples in flight and the
+        noise states stay the bookkeeping's."""
+        self._t = float(state["t"])
+        self._t_delivered = float(state["t_delivered"])
+        self._delivered[:3] = state["delivered"]
+        self._delivered[6] = float(state["delivered_yaw"])
+        self._fresh = bool(state["fresh"])
 
     # ------------------------------------------------------------------------------ tick
     def observe(self, t: float, v_true: np.ndarray, p_true: np.ndarray | None = None,

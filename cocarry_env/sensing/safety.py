@@ -325,6 +325,25 @@ class HumanSafetyMonitor:
                 "tol": 1e-9 * max(1.0, self.limits.transient_duration),
                 "quasi_static": self._qs.tolist(), "transient": self._tr.tolist()}
 
+    def adopt_book_state(self, state: Mapping[str, object]) -> None:
+        """Take the compiled bookkeeping's monitor (``CompiledLoop.book_safety_state``, which ran
+        :meth:`update` in C++): the last update's time, the peaks, the times above the
+        quasi-static limits, the violation kinds, the events and the stop request. Its
+        :attr:`status` (the last update's per-region report) is not kept: None."""
+        t = float(state["t"])
+        self._t = None if math.isnan(t) else t
+        self._peak[:] = state["peak"]
+        self._above[:] = state["above"]
+        self._total_above[:] = state["total_above"]
+        self._kind = [None if k == 0 else VIOLATION_KINDS[k - 1] for k in state["kind"]]
+        events = zip(state["event_t"], state["event_region"], state["event_kind"], state["event_force"],
+                     strict=True)
+        self.events = [ViolationEvent(t=float(et), region=self.region_names[r],
+                                      iso_region=self.iso_regions[r], kind=VIOLATION_KINDS[k - 1],
+                                      force=float(f)) for et, r, k, f in events]
+        self.stop_requested = bool(state["stop"])
+        self.status = None
+
     # ------------------------------------------------------------------ update
     def _read(self, forces: Mapping[str, object] | np.ndarray | Sequence[float]) -> np.ndarray:
         f = self._force

@@ -66,9 +66,13 @@ import numpy as np
 from cocarry_env.config.checks import non_negative, positive_triple
 from cocarry_env.errors import ConfigError, SimulationError
 
-__all__ = ["SPIKE_FILTERS", "WristFaults", "WristSensor", "WristSensorConfig"]
+__all__ = ["SPIKE_FILTERS", "WRIST_COUNTS", "WRIST_MAGNITUDES", "WristFaults", "WristSensor",
+           "WristSensorConfig"]
 
 SPIKE_FILTERS: tuple[str, ...] = ("none", "median3")
+# WristSensor's episode counts and drift norms [N], by attribute name (an env's wrist_state()).
+WRIST_COUNTS: tuple[str, ...] = ("samples", "saturated_samples", "saturated_axis_samples", "spikes")
+WRIST_MAGNITUDES: tuple[str, ...] = ("drift_magnitude", "max_drift_magnitude")
 
 
 @dataclass(frozen=True, kw_only=True)
