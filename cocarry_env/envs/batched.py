@@ -18,9 +18,9 @@ runs in C++ with the GIL released, over ``num_threads`` worker threads
   offsets turned with the torso's yaw joint on turning paths, the divergence check, the drop
   test, the human safety monitor and its protective stop, the truncation, the reward and its
   parts, and with infos on the infos' arrays: Eq. 1 on each wrist, the limit counts, the
-  sensing buffers (``book_safety.hpp``)) in one dispatch, ``_fast_loop.cpp``'s Book, checked
-  against the Python code it mirrors; then, in Python, the infos' contacts, obstacle
-  clearances and path labels (:meth:`StepInfos.measure_compiled`). This is what a single
+  sensing buffers, the obstacle clearances (``book_safety.hpp``)) in one dispatch,
+  ``_fast_loop.cpp``'s Book, checked against the Python code it mirrors; then, in Python, the
+  infos' contacts and path labels (:meth:`StepInfos.measure_compiled`). This is what a single
   :class:`CoCarryEnv` runs (``EnvConfig.bookkeeping``: a single env is a batch of one), so each
   copy's ``mocap`` and ``safety`` give the Book's state when read, its robots' ``state`` the
   step's kinematics, and the wrist counts are the Book's (:meth:`BatchedCoCarryEnv.wrist_state`);
@@ -430,8 +430,8 @@ class BatchedCoCarryEnv:
 
     def _compiled_infos(self, active: np.ndarray, errors: dict, codes: np.ndarray, reasons: list,
                         parts: dict[str, np.ndarray], infos: list) -> None:
-        """After a compiled step: the infos' parts the step does not write (contacts, distances,
-        the path's label, the clip counts; :meth:`StepInfos.measure_compiled`) and, in the dict
+        """After a compiled step: the infos' parts the step does not write (contacts, the path's
+        label, the clip counts; :meth:`StepInfos.measure_compiled`) and, in the dict
         form, each stepped copy's dicts into ``infos``."""
         arrays = self._info.arrays
         arrays["actions_clipped"][:] = self._clip_counts

@@ -1,7 +1,7 @@
 """The batched env's step infos as arrays: every key of :class:`cocarry_env.envs.infos.StepInfos`
 as one ``(n_envs, n_agents, ...)`` array (as Gymnasium's vector envs return infos), filled in
 place by the compiled bookkeeping (``_fast_loop.cpp``'s Book, ``book_safety.hpp``'s InfoBook)
-and, for what reads MuJoCo's contact list, its distances or the human's path, by
+and, for what reads MuJoCo's contact list or the human's path, by
 :meth:`StepInfos.measure_compiled`; and the per-agent dicts made from them.
 
 Array form (``BatchedCoCarryEnv(infos="arrays")``): keys and units as the dicts', with
@@ -64,10 +64,18 @@ class InfoArrays:
             **{k: np.zeros(shape + trailing.get(k, ())) for k in _FLOATS},
             **{k: np.zeros(shape + trailing.get(k, ()), dtype=np.int64) for k in _INTS},
             "object_on_floor": np.zeros(shape, dtype=bool)}
+        self._views: dict[int, list[tuple[str, np.ndarray]]] = {}
 
     def rows(self, i: int) -> dict[str, np.ndarray]:
         """Copy ``i``'s rows, (n_agents, ...) views of every array."""
         return {k: a[i] for k, a in self.arrays.items()}
+
+    def _row_views(self, i: int) -> list[tuple[str, np.ndarray]]:
+        # Copy i's (key, rows) pairs, made once (views: the arrays never move).
+        views = self._views.get(i)
+        if views is None:
+            views = self._views[i] = list(self.rows(i).items())
+        return views
 
     def write_dicts(self, i: int, infos: list[dict[str, Any]]) -> None:
         """Copy ``i``'s rows from its per-agent info dicts (a reset's, or the Python bookkeeping's)."""
@@ -82,8 +90,7 @@ class InfoArrays:
         with ``extra`` (its values: one per agent (n_agents,) arrays, or one for all) added."""
         n = self.arrays["time"].shape[1]
         columns: dict[str, list] = {}  # key -> one value per agent, one numpy call per key
-        for key, a in self.arrays.items():
-            v = a[i]
+        for key, v in self._row_views(i):
             names = self._named.get(key)
             if names is not None:
                 columns[key] = [dict(zip(names, row, strict=True)) for row in v.tolist()]

@@ -107,27 +107,34 @@ class StepInfos:
         env's infos into ``rows`` (one copy's rows of :class:`cocarry_env.envs.info_arrays.InfoArrays`,
         filled with this reset's infos): Eq. 1's coefficients at the policy step ``dt`` [s] and
         states, the limit tables, the bases' qpos addresses, the torque-clip counters, and the
-        wrist sensors' saturated samples so far."""
+        wrist sensors' saturated samples so far, and in a scene with obstacles each robot's
+        (base geom, obstacle geom) pairs and the cap of :meth:`obstacle_clearance`."""
         ab = [f.coefficients(dt) for f in self.admittance]
-        return {**rows, **self.limits.compiled_book(),
+        book = {**rows, **self.limits.compiled_book(),
                 "adm_a": [x for a, _ in ab for x in a], "adm_b": [x for _, b in ab for x in b],
                 "adm_deadband": [x for f in self.admittance for x in f.config.deadband],
                 "adm_v": [x for f in self.admittance for x in f.v_adm.tolist()],
                 "base_qpos": [int(q) for io in self.robots for q in io.qpos_idx[:3]],
                 "ctrl_saturated": self.buffers.ctrl_saturated}
+        if self._obstacle_geoms:  # obstacle_clearance's pairs (CompiledLoop.set_book adds mj_geomDistance)
+            book["clearance_pairs"] = [[(g, o) for g in geoms for o in self._obstacle_geoms]
+                                       for geoms in self._base_geoms]
+            book["clearance_cap"] = CLEARANCE_CAP
+            m = self.model
+            book.update(geom_xpos=self.data.geom_xpos, geom_xmat=self.data.geom_xmat, geom_aabb=m.geom_aabb,
+                        geom_bounded=(m.geom_type != mujoco.mjtGeom.mjGEOM_PLANE).astype(int).tolist())
+        return book
 
     def measure_compiled(self, rows: dict[str, np.ndarray], time: float, sensed: bool) -> None:
-        """After a compiled step (which wrote the rest of ``rows``): what reads MuJoCo's contact
-        list and distances or the human's path, as :meth:`agent_info` does (the contacts only
-        where the step was ``sensed``, as ``CoCarryEnv.judge_step`` counts them)."""
+        """After a compiled step (which wrote the rest of ``rows``, the obstacle clearances
+        included): what reads MuJoCo's contact list or the human's path, as :meth:`agent_info`
+        does (the contacts only where the step was ``sensed``, as ``CoCarryEnv.judge_step``
+        counts them)."""
         if sensed:
             counts = self.contacts.count(self.data)
             rows["collisions"][:] = counts
             rows["object_on_floor"][:] = counts[_FLOOR_PAIR] > 0
         rows["label_index"][:] = self.human.path.label(time)
-        if self._obstacle_geoms:
-            for i in range(len(self.robots)):
-                rows["obstacle_clearance"][i] = self.obstacle_clearance(i)
 
     def obstacle_clearance(self, i: int) -> float:
         """Robot ``i``'s base to the nearest obstacle [m] (negative: penetrating); ``CLEARANCE_CAP``

@@ -413,8 +413,8 @@ class CoCarryEnv(ParallelEnv):
 
     def _step_compiled(self, checked: list[tuple[np.ndarray, bool]]):
         """:meth:`step` on the compiled bookkeeping: the ticks and the whole bookkeeping in one
-        C++ call (``BatchRunner.step`` over this env alone), then the infos' contacts,
-        clearances and path label (:meth:`StepInfos.measure_compiled`)."""
+        C++ call (``BatchRunner.step`` over this env alone), then the infos' contacts and path
+        label (:meth:`StepInfos.measure_compiled`)."""
         rows = self._book_rows
         if rows is None:
             raise ActionError("this env is a copy of a BatchedCoCarryEnv without infos: the batch steps it")

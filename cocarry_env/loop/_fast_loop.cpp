@@ -852,6 +852,9 @@ class FastLoop {
                       const auto& c = b.wrist.robots[row];
                       return WristCounts{c.saturated_samples, c.spikes, c.drift_magnitude()};
                     });
+    if (b.infos.on && b.infos.geom_distance != nullptr &&
+        !guarded([&] { b.infos.write_clearance(m_, d_); }))
+      throw cocarry::SimulationFailure(std::string("MuJoCo error in mj_geomDistance: ") + g_mujoco_error_message);
     if (profile_) t_book_ += seconds_since(t_book);
     return t;
   }

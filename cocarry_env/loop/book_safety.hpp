@@ -6,7 +6,8 @@
 //   InfoBook    <- cocarry_env/envs/infos.py, StepInfos.agent_info's arrays: the sensing
 //                  buffers, Eq. 1 on each wrist (controllers/admittance.py), the limit counts
 //                  (cocarry_env/task/limits.py, LimitCounter.count), the ideal wrist sensor's
-//                  saturated samples (sensing/wrist.py) and the monitor's peaks and events
+//                  saturated samples (sensing/wrist.py), the monitor's peaks and events, and
+//                  StepInfos.obstacle_clearance (mj_geomDistance through its address)
 //
 // Python hands both over at every reset (HumanSafetyMonitor.compiled_book,
 // cocarry_env/envs/info_arrays.py); tests/test_vector_infos.py checks them at 1e-9.
@@ -159,6 +160,14 @@ struct InfoBook {
   Buffer time, v_adm, f_ee, f_human, f_regions, p_ee, p_h, v_h, f_regions_total, base_pose, peaks, drift;
   IntView obs_clipped, torque_saturated, limits, events, saturated_samples, spikes;
   IntView ctrl_saturated;  // the source: the env's MOCA torque-clip tick counts (LoopBuffers.ctrl_saturated)
+  // StepInfos.obstacle_clearance: per robot row its (base geom, obstacle geom) pairs, the cap
+  // [m], MuJoCo's mj_geomDistance (through its address, as mj_multiRay) and the destination.
+  using GeomDistance = double (*)(const void*, void*, int, int, double, double*);
+  GeomDistance geom_distance = nullptr;
+  std::vector<std::vector<std::pair<int, int>>> clearance_pairs;
+  double clearance_cap = 0.0;
+  Buffer clearance, geom_xpos, geom_xmat, geom_aabb;  // MjData's poses, MjModel's local boxes
+  std::vector<int> geom_bounded;  // per geom: 1 if its box bounds it (not a plane)
 
   void set(const py::dict& d, int n_rob, py::ssize_t n_regions) {
     on = true;
@@ -214,7 +223,71 @@ struct InfoBook {
     spikes = IntView(d["wrist_spikes"], n_rob, "infos.wrist_spikes");
     drift = Buffer(d["wrist_drift"], n_rob, "infos.wrist_drift");
     ctrl_saturated = IntView(d["ctrl_saturated"], n_rob, "infos.ctrl_saturated");
+    clearance_pairs.clear();
+    geom_distance = nullptr;
+    if (d.contains("geom_distance")) {  // a scene with obstacles ("clearance_pairs", by robot row)
+      geom_distance = reinterpret_cast<GeomDistance>(d["geom_distance"].cast<std::uintptr_t>());
+      clearance_pairs = d["clearance_pairs"].cast<std::vector<std::vector<std::pair<int, int>>>>();
+      clearance_cap = d["clearance_cap"].cast<double>();
+      clearance = Buffer(d["obstacle_clearance"], n_rob, "infos.obstacle_clearance");
+      geom_xpos = Buffer(d["geom_xpos"], 3, "infos.geom_xpos");
+      geom_xmat = Buffer(d["geom_xmat"], 9, "infos.geom_xmat");
+      geom_aabb = Buffer(d["geom_aabb"], 6, "infos.geom_aabb");
+      geom_bounded = d["geom_bounded"].cast<std::vector<int>>();
+      const auto n_geom = static_cast<int>(geom_bounded.size());
+      if (geom_xpos.size != 3 * n_geom || geom_xmat.size != 9 * n_geom || geom_aabb.size != 6 * n_geom)
+        throw std::invalid_argument("set_book: one pose, box and flag per geom");
+      for (const auto& pairs : clearance_pairs)
+        for (const auto& [g, o] : pairs)
+          if (g < 0 || o < 0 || g >= n_geom || o >= n_geom)
+            throw std::invalid_argument("set_book: a clearance pair's geom is out of range");
+      if (geom_distance == nullptr || static_cast<int>(clearance_pairs.size()) != n_rob)
+        throw std::invalid_argument("set_book: one list of clearance pairs per robot, and mj_geomDistance");
+    }
   }
+
+  // StepInfos.obstacle_clearance for every robot: the least distance of its base's geoms to
+  // an obstacle, capped (m, d: MuJoCo's model and data; the caller catches MuJoCo's errors).
+  // The same minimum, with fewer mj_geomDistance calls: the pairs in the order of their
+  // bounding boxes' gap (world-aligned boxes around each geom's own box: a lower bound of
+  // their distance), stopping once that gap is no less than the best distance found (a
+  // plane, unbounded, is always measured).
+  void write_clearance(const void* m, void* d) {
+    double fromto[6];
+    for (size_t i = 0; i < clearance_pairs.size(); ++i) {
+      const auto& pairs = clearance_pairs[i];
+      gaps_.clear();
+      for (size_t k = 0; k < pairs.size(); ++k) gaps_.emplace_back(box_gap(pairs[k].first, pairs[k].second), k);
+      std::sort(gaps_.begin(), gaps_.end());
+      double best = clearance_cap;
+      for (const auto& [gap, k] : gaps_) {
+        if (gap >= best) break;
+        best = std::min(best, geom_distance(m, d, pairs[k].first, pairs[k].second, clearance_cap, fromto));
+      }
+      clearance[i] = best;
+    }
+  }
+
+  // The gap between two geoms' world-aligned bounding boxes [m] (0 if they overlap; -inf for
+  // a plane). Geom g's box: centre xpos + R c, half sizes |R| h (c, h: geom_aabb, local).
+  double box_gap(int g, int o) const {
+    if (!geom_bounded[g] || !geom_bounded[o]) return -HUGE_VAL;
+    double sq = 0.0;
+    for (int a = 0; a < 3; ++a) {
+      double centre[2], half[2];
+      const int ids[2] = {g, o};
+      for (int j = 0; j < 2; ++j) {
+        const double* R = geom_xmat.data + 9 * ids[j] + 3 * a;  // row a of the geom's rotation
+        const double* box = geom_aabb.data + 6 * ids[j];
+        centre[j] = geom_xpos.data[3 * ids[j] + a] + R[0] * box[0] + R[1] * box[1] + R[2] * box[2];
+        half[j] = std::fabs(R[0]) * box[3] + std::fabs(R[1]) * box[4] + std::fabs(R[2]) * box[5];
+      }
+      const double gap = std::fabs(centre[0] - centre[1]) - half[0] - half[1];
+      if (gap > 0.0) sq += gap * gap;
+    }
+    return std::sqrt(sq);
+  }
+  std::vector<std::pair<double, size_t>> gaps_;  // write_clearance's scratch
 
   // LimitCounter.count for robot r (its q, v and twist read at this step).
   void count_limits(const Robot& r, const double* actuator_force) {

@@ -297,6 +297,9 @@ class CompiledLoop:
                                   f"returns normals (this one is {mujoco.__version__}); upgrade mujoco")
             multi_ray = ctypes.cast(_mujoco_library().mj_multiRay, ctypes.c_void_p).value
             book = {**book, "lidar": {**book["lidar"], "multi_ray": multi_ray}}
+        if "clearance_pairs" in book.get("infos", {}):  # the infos' obstacle clearances
+            geom_distance = ctypes.cast(_mujoco_library().mj_geomDistance, ctypes.c_void_p).value
+            book = {**book, "infos": {**book["infos"], "geom_distance": geom_distance}}
         self._loop.set_book(book)
 
     def book_mocap_state(self) -> dict:
