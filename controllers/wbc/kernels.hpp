@@ -100,18 +100,26 @@ struct RobotTerms {
   // for bit and nle, g to ~1e-14, at half the cost (computeAllTerms also computes centroidal
   // and energy terms nobody reads here).
   void dynamics(bool with_gravity) {
+    // The world convention's forward pass also leaves the joints' placements data.oMi and
+    // Jacobian columns data.J, as computeJointJacobians computes them (the same products), and
+    // the passes below change neither: the frame's terms need no pass of their own.
     pin::crba(model, data, q, pin::Convention::WORLD);
     data.M.triangularView<Eigen::StrictlyLower>() =
         data.M.transpose().triangularView<Eigen::StrictlyLower>();
     pin::nonLinearEffects(model, data, q, v);
     if (with_gravity) pin::computeGeneralizedGravity(model, data, q);
-    kinematics();
+    frame_terms();
     twist.noalias() = J * v;
   }
 
   // Pose and Jacobian of the frame at q (robot_model.update_kinematics).
   void kinematics() {
     pin::computeJointJacobians(model, data, q);
+    frame_terms();
+  }
+
+  // The frame's pose and Jacobian from the joints' placements and Jacobian columns.
+  void frame_terms() {
     pin::updateFramePlacement(model, data, ee);
     const auto& f = data.oMf[ee];
     p = f.translation();
