@@ -176,6 +176,8 @@ class BatchedCoCarryEnv:
         #: Each robot's action bound, (3,) [m/s], or (6,) [m/s, rad/s] with ``twist_angular``.
         self.action_bound = action_bounds(first.angular)
         self.single_action_space = spaces.Box(-self.action_bound, self.action_bound, dtype=np.float64)
+        self._neg_bound = -self.action_bound
+        self._no_copy = np.zeros(self.n_envs, dtype=bool)  # (read-only use: no copy ended)
         self.num_threads = _default_threads(self.n_envs) if num_threads is None else num_threads
         self._runner = BatchRunner([env.inner_loop for env in self.envs], self.num_threads)
         self._obs = np.zeros((self.n_envs, self.n_agents, self.obs_dim))
@@ -386,30 +388,42 @@ class BatchedCoCarryEnv:
                 infos[i] = self._reset_copy(int(i), None, self._options[i])
         if self.autoreset_mode == "disabled" and not self._running.all():
             raise ActionError(f"copies {np.flatnonzero(~self._running).tolist()} have ended; call reset()")
+        # The common step (every copy running, nothing clipped, no episode ending) takes the
+        # fewest numpy calls: at a 1 kHz policy this Python is paid every tick.
         active = self._running & ~self._ended
-        clipped = np.clip(a, -self.action_bound, self.action_bound)
-        self._clip_counts += (clipped != a).any(axis=2) & active[:, None]
-        for i in np.flatnonzero(active):
-            self.envs[i].prepare_book_step()
+        active_flags = active.tolist()
+        every_copy = all(active_flags)
+        clipped = np.maximum(np.minimum(a, self.action_bound), self._neg_bound)
+        beyond = clipped != a
+        if beyond.any():
+            self._clip_counts += beyond.any(axis=2) & active[:, None]
+        for env, on in zip(self.envs, active_flags, strict=True):
+            if on:
+                env.prepare_book_step()
         rewards, parts, codes = self._rewards, self._parts, self._codes
-        rewards.fill(0.0)
-        parts.fill(0.0)
-        codes.fill(0)
+        if not every_copy:  # the step writes every active copy's entries
+            rewards.fill(0.0)
+            parts.fill(0.0)
+            codes.fill(0)
         self.last_errors = errors = self._runner.step(self.envs[0].substeps, self._times, active, clipped,
                                                       self._obs, rewards, parts, codes)
-        terms = codes >= 2
         reasons: list[str | None] = [None] * n
-        for i in np.flatnonzero(terms):
-            reasons[i] = _CODES[codes[i]]
-        for i, exc in errors.items():
-            reasons[i] = self._end_failed(i, exc)
-            rewards[i] = 0.0
-            terms[i] = True
-        truncs = (codes == 1) & ~terms
-        done = terms | truncs
+        if errors or codes.any():
+            terms = codes >= 2
+            for i in np.flatnonzero(terms):
+                reasons[i] = _CODES[codes[i]]
+            for i, exc in errors.items():
+                reasons[i] = self._end_failed(i, exc)
+                rewards[i] = 0.0
+                terms[i] = True
+            truncs = (codes == 1) & ~terms
+            done = terms | truncs
+        else:
+            terms, truncs, done = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), self._no_copy
+        part_copies = parts.copy()
         extra: dict[str, Any] = {
             "termination_reason": reasons, "actions_clipped": self._clip_counts.copy(),
-            "reward_parts": {k: parts[:, j].copy() for j, k in enumerate(self._part_keys)}}
+            "reward_parts": {k: part_copies[:, j] for j, k in enumerate(self._part_keys)}}
         if self.return_infos:
             self._compiled_infos(active, errors, codes, reasons, extra["reward_parts"], infos)
         if done.any():
@@ -425,7 +439,7 @@ class BatchedCoCarryEnv:
             extra["infos"] = self._infos_out(infos) if self.info_form == "dicts" or done.any() else \
                 self._info.snapshot()
         if self.autoreset_mode == "next_step":
-            self._ended = done
+            self._ended = done  # (self._no_copy when none ended: only ever cleared in place)
         return self._obs.copy(), rewards.copy(), terms, truncs, extra
 
     def _compiled_infos(self, active: np.ndarray, errors: dict, codes: np.ndarray, reasons: list,
@@ -454,9 +468,8 @@ class BatchedCoCarryEnv:
         if a.shape != shape:
             raise ActionError(f"actions have shape {a.shape}, expected {shape} (n_envs, n_agents, "
                               f"{'6: v_d, omega_d' if shape[2] == 6 else '3: v_d'})")
-        finite = np.isfinite(a).all(axis=2)
-        if not finite.all():
-            k, j = np.argwhere(~finite)[0]
+        if not np.isfinite(a).all():
+            k, j = np.argwhere(~np.isfinite(a).all(axis=2))[0]
             raise ActionError(f"action of copy {k}, agent {self.agents[j]!r} is not finite: "
                               f"{a[k, j].tolist()}")
         return a
