@@ -13,6 +13,7 @@ import pytest
 from make_golden import GOLDEN_OVERRIDES
 
 from cocarry_env.config.env import EnvConfig
+from cocarry_env.envs.batched import BatchedCoCarryEnv
 from cocarry_env.envs.parallel import CoCarryEnv
 from cocarry_env.envs.registry import make
 from cocarry_env.errors import ConfigError, UnknownNameError
@@ -170,3 +171,8 @@ def test_the_reference_is_asked_for_and_the_compiled_one_needs_its_loop():
         EnvConfig(bookkeeping="numba")
     env = CoCarryEnv(EnvConfig(bookkeeping="python", settle_time=0.0))
     assert env.bookkeeping == "python"
+    # A batch takes its copies' bookkeeping from the config unless told, and hands it on.
+    batch = BatchedCoCarryEnv(EnvConfig(bookkeeping="python", settle_time=0.0), 1)
+    assert batch.bookkeeping == "python" and batch.envs[0].bookkeeping == "python"
+    batch = BatchedCoCarryEnv(EnvConfig(settle_time=0.0), 1)
+    assert batch.bookkeeping == "compiled" and batch.envs[0].bookkeeping == "compiled"

@@ -127,7 +127,9 @@ class BatchedCoCarryEnv:
             as :class:`CoCarryEnv` gives; ``"arrays"``: one ``(n_envs, n_agents, ...)`` array
             per key (:mod:`cocarry_env.envs.info_arrays`; the cheap form, for training).
         bookkeeping: ``"compiled"`` (C++, the production path) or ``"python"`` (the copies'
-            CoCarryEnv code: the reference, for parity checks and measurements).
+            CoCarryEnv code: the reference, for parity checks and measurements); None (the
+            default): the config's ``EnvConfig.bookkeeping`` (``"python"`` there, else
+            compiled). Either way the copies' config carries it.
         **overrides: :func:`cocarry_env.make` overrides, with a scenario name.
 
     Raises:
