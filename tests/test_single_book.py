@@ -176,3 +176,42 @@ def test_the_reference_is_asked_for_and_the_compiled_one_needs_its_loop():
     assert batch.bookkeeping == "python" and batch.envs[0].bookkeeping == "python"
     batch = BatchedCoCarryEnv(EnvConfig(settle_time=0.0), 1)
     assert batch.bookkeeping == "compiled" and batch.envs[0].bookkeeping == "compiled"
+
+
+def test_a_base_inside_an_obstacle_reports_its_deepest_penetration():
+    """The compiled clearance (book_safety.hpp: pairs in the order of their bounding boxes' gap)
+    is the reference's minimum also when several base geoms penetrate the pillar at once
+    (overlapping boxes bound nothing then): robot 0's base put at the pillar's centre, offset
+    over a grid, and stepped once."""
+    import mujoco
+
+    env = make("closet_pillar", team="moca,kairos", settle_time=0.3)
+    builder, m, d = env.info_builder, env.model, env.data
+    pillar = m.geom("obstacle/0").id
+    base = env.robots[0].qpos_idx[:2]
+    penetrating = 0
+    for dx in np.linspace(-0.5, 0.5, 5):
+        for dy in np.linspace(-0.5, 0.5, 5):
+            env.reset(seed=0)
+            d.qpos[base] = d.geom_xpos[pillar][:2] + (dx, dy)
+            mujoco.mj_forward(m, d)
+            *_, infos = env.step({a: np.zeros(3) for a in env.agents})
+            expected = builder.obstacle_clearance(0)  # the reference, on the same MjData
+            assert infos[env.possible_agents[0]]["obstacle_clearance"] == pytest.approx(expected, abs=1e-12)
+            penetrating += expected < 0
+    assert penetrating > 5  # the grid puts the base inside the pillar, not only near it
+
+
+def test_a_copy_of_a_batch_stepped_on_its_own_reports_its_infos():
+    """A batch's copy writes its infos into the batch's arrays; stepped directly, its returned
+    infos are that copy's rows (not an unwritten buffer)."""
+    batch = BatchedCoCarryEnv("straps", 2, infos=True, team="moca,kairos", **SHORT)
+    reference = make("straps", team="moca,kairos", bookkeeping="python", **SHORT)
+    batch.reset(seed=0)
+    reference.reset(seed=0)
+    env = batch.envs[1]
+    env.reset(seed=0)
+    for _ in range(3):
+        acts = {a: np.full(3, 0.05) for a in env.agents}
+        _same(env.step(acts), reference.step(acts), "step")
+

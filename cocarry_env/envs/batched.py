@@ -201,7 +201,7 @@ class BatchedCoCarryEnv:
         self._info = (InfoArrays(self.n_envs, self.n_agents, first.human.region_names) if self.return_infos
                       else None)
         for i, env in enumerate(self.envs):  # each copy's Book writes its infos into the batch's rows
-            env.bind_book_rows(None if self._info is None else self._info.rows(i))
+            env.bind_book_rows(self._info, i)
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | Sequence[int | None] | None = None,
@@ -417,6 +417,7 @@ class BatchedCoCarryEnv:
             for i, exc in errors.items():
                 reasons[i] = self._end_failed(i, exc)
                 rewards[i] = 0.0
+                parts[i] = 0.0
                 terms[i] = True
             truncs = (codes == 1) & ~terms
             done = terms | truncs

@@ -215,7 +215,8 @@ class CoCarryEnv(ParallelEnv):
         # The compiled bookkeeping's step (a batch of one): its arrays, this env's info rows
         # (a batch binds its own: bind_book_rows), and what the Python models lag behind.
         width = len(self._act_spaces[self.possible_agents[0]].low) if self.angular else 3
-        self._book_infos = InfoArrays(1, n, self.human.region_names)
+        self._book_infos: InfoArrays | None = InfoArrays(1, n, self.human.region_names)
+        self._book_index = 0  # this env's copy in _book_infos
         self._book_rows: dict[str, np.ndarray] | None = self._book_infos.rows(0)
         self._book_arrays = (np.zeros(1), np.ones(1, dtype=bool), np.zeros((1, n, width)),
                              self._obs.reshape(1, n, self.obs_size), np.zeros((1, n)), np.zeros((1, 3, n)),
@@ -444,7 +445,7 @@ class CoCarryEnv(ParallelEnv):
         self._infos.measure_compiled(rows, self.time, sensed=code != 3)
         extra: dict[str, Any] = {k: parts[0, j] for j, k in enumerate(self.task.reward_terms)}
         extra["termination_reason"] = reason
-        infos = self._book_infos.dicts(0, self.human.path.label_names, extra)
+        infos = self._book_infos.dicts(self._book_index, self.human.path.label_names, extra)
         agents = self.agents
         out_rewards = {a: float(rewards[0, i]) for i, a in enumerate(agents)}
         out_infos = dict(zip(agents, infos, strict=True))
@@ -466,11 +467,12 @@ class CoCarryEnv(ParallelEnv):
             self._book_faults = self._mocap.schedule_changes
         self._mocap_behind = self._safety_behind = True
 
-    def bind_book_rows(self, rows: dict[str, np.ndarray] | None) -> None:
-        """The info rows the compiled bookkeeping writes from the next reset on (a batch's rows
-        for this copy, :meth:`InfoArrays.rows`; None: no infos, for a batch without them,
+    def bind_book_rows(self, infos: InfoArrays | None, index: int = 0) -> None:
+        """The info arrays the compiled bookkeeping writes this env's infos into from the next
+        reset on: a batch's, copy ``index``'s rows (None: no infos, for a batch without them,
         whose copies are then stepped only by the batch)."""
-        self._book_rows = rows
+        self._book_infos, self._book_index = infos, index
+        self._book_rows = None if infos is None else infos.rows(index)
 
     # The step in parts (what step() runs, public for the batched env's Python bookkeeping,
     # which runs the ticks and the loop's sensing of many copies itself).

@@ -250,8 +250,8 @@ struct InfoBook {
   // an obstacle, capped (m, d: MuJoCo's model and data; the caller catches MuJoCo's errors).
   // The same minimum, with fewer mj_geomDistance calls: the pairs in the order of their
   // bounding boxes' gap (world-aligned boxes around each geom's own box: a lower bound of
-  // their distance), stopping once that gap is no less than the best distance found (a
-  // plane, unbounded, is always measured).
+  // their distance where it is positive), stopping once a positive gap is no less than the
+  // best distance found (overlapping boxes and a plane, unbounded, are always measured).
   void write_clearance(const void* m, void* d) {
     double fromto[6];
     for (size_t i = 0; i < clearance_pairs.size(); ++i) {
@@ -261,7 +261,8 @@ struct InfoBook {
       std::sort(gaps_.begin(), gaps_.end());
       double best = clearance_cap;
       for (const auto& [gap, k] : gaps_) {
-        if (gap >= best) break;
+        // Overlapping boxes (gap 0) bound nothing once best < 0 (a penetration): measure them all.
+        if (gap > 0.0 && gap >= best) break;
         best = std::min(best, geom_distance(m, d, pairs[k].first, pairs[k].second, clearance_cap, fromto));
       }
       clearance[i] = best;
