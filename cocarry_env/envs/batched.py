@@ -95,7 +95,7 @@ from cocarry_env.envs.actions import BatchedLearnerActions, action_bounds
 from cocarry_env.envs.info_arrays import InfoArrays
 from cocarry_env.envs.parallel import CoCarryEnv
 from cocarry_env.errors import ActionError, ConfigError, SimulationError
-from cocarry_env.loop.compiled import BatchRunner
+from cocarry_env.loop.compiled import STEP_REASONS, BatchRunner
 from cocarry_env.scenarios import build_config
 
 __all__ = ["AUTORESET_MODES", "BOOKKEEPINGS", "BatchedCoCarryEnv", "SingleAgentVectorEnv"]
@@ -103,7 +103,6 @@ __all__ = ["AUTORESET_MODES", "BOOKKEEPINGS", "BatchedCoCarryEnv", "SingleAgentV
 AUTORESET_MODES: tuple[str, ...] = ("next_step", "same_step", "disabled")
 
 
-_CODES = (None, None, "object_dropped", "physics_diverged", "protective_stop")  # BatchRunner.step's codes
 INFO_FORMS: tuple[object, ...] = (False, True, "dicts", "arrays")
 BOOKKEEPINGS: tuple[str, ...] = ("compiled", "python")
 
@@ -413,7 +412,7 @@ class BatchedCoCarryEnv:
         if errors or codes.any():
             terms = codes >= 2
             for i in np.flatnonzero(terms):
-                reasons[i] = _CODES[codes[i]]
+                reasons[i] = STEP_REASONS[codes[i]]
             for i, exc in errors.items():
                 reasons[i] = self._end_failed(i, exc)
                 rewards[i] = 0.0

@@ -65,7 +65,7 @@ from cocarry_env.envs.reset_options import (
 from cocarry_env.envs.settling import SettledStates, reset_controller
 from cocarry_env.envs.whole_body import make_controller
 from cocarry_env.errors import ActionError, ConfigError, SimulationError
-from cocarry_env.loop.compiled import BatchRunner, make_inner_loop
+from cocarry_env.loop.compiled import STEP_REASONS, BatchRunner, make_inner_loop
 from cocarry_env.loop.reference import InnerLoop, LoopBuffers, LoopParts
 from cocarry_env.sensing.mocap import MotionCapture
 from cocarry_env.sensing.safety import HumanSafetyMonitor
@@ -85,8 +85,6 @@ RENDER_MODES = ("rgb_array", "human")
 # GPU) MuJoCo's defaults cost 0.45-0.65 s a frame at any size: the two lights' 4096 px shadow
 # maps and 4x multisampling. "fast" renders neither (about 20-25 ms a 640x480 frame there).
 RENDER_QUALITIES = ("fast", "full")
-# The compiled bookkeeping's step codes (BatchRunner.step): the termination reason of each.
-_STEP_CODES = (None, None, "object_dropped", "physics_diverged", "protective_stop")
 
 
 class CoCarryEnv(ParallelEnv):
@@ -438,7 +436,7 @@ class CoCarryEnv(ParallelEnv):
             self.fail_step(errors[0], float(time[0]))
         self.time = float(time[0])
         code = int(codes[0])
-        reason = _STEP_CODES[code]
+        reason = STEP_REASONS[code]
         if code != 3:  # the robots' dynamics terms too (the Book's pass is kinematics only)
             self._loop.read_states()
         rows["actions_clipped"][:] = self._clipped

@@ -62,8 +62,13 @@ except ImportError as _exc:  # not built (no compiler when installed)
 else:
     IMPORT_ERROR = None
 
-__all__ = ["BatchRunner", "CompiledLoop", "available", "kernel_parameters", "kernel_struct",
+__all__ = ["STEP_REASONS", "BatchRunner", "CompiledLoop", "available", "kernel_parameters", "kernel_struct",
            "make_inner_loop", "pinocchio_model_spec", "IMPORT_ERROR"]
+
+
+#: :meth:`BatchRunner.step`'s codes, by value: the termination reason of each (None: running or
+#: truncated).
+STEP_REASONS: tuple[str | None, ...] = (None, None, "object_dropped", "physics_diverged", "protective_stop")
 
 
 def available() -> bool:

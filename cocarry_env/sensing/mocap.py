@@ -188,6 +188,10 @@ class _Faults:
     def add(self, t_start: float, t_end: float) -> None:
         self.scripted.append((t_start, t_end))
 
+    def scripted_rows(self) -> np.ndarray:
+        """The scripted windows, (k, 2) [s] (start, end)."""
+        return np.array(self.scripted, dtype=float).reshape(-1, 2)
+
     def active(self, t: float) -> bool:
         # Compare against t + tol: tick times accumulate rounding, window edges are exact.
         tt = t + self.tol
@@ -355,7 +359,7 @@ class MotionCapture:
 
     def scripted_windows(self) -> tuple[np.ndarray, np.ndarray]:
         """The scripted dropouts and freezes not yet over, (k, 2) [s] each (start, end)."""
-        return tuple(np.array(f.scripted, dtype=float).reshape(-1, 2)  # type: ignore[return-value]
+        return tuple(f.scripted_rows()  # type: ignore[return-value]
                      for f in (self._dropouts, self._freezes))
 
     def adopt_readout(self, state: dict) -> None:
@@ -560,7 +564,7 @@ class MotionCapture:
                     rows.append((start, end))
                 horizon = end
             out[name] = {"random": np.array(rows, dtype=float).reshape(-1, 2), "horizon": horizon,
-                         "scripted": np.array(f.scripted, dtype=float).reshape(-1, 2)}
+                         "scripted": f.scripted_rows()}
         return out
 
     # --------------------------------------------------------------------------- outputs
