@@ -76,12 +76,17 @@ def batched_ticks(scenario: str, n_envs: int, threads: int, policy_hz: float, se
     runner = batch._runner
     for name in ("run", "sense", "step"):
         setattr(runner, name, _timed(in_cpp, getattr(runner, name)))
+    rows = n_envs * batch.n_agents
+    every_row = np.ones(rows, dtype=bool)
     t0 = time.perf_counter()
     for _ in range(steps):
-        resetting = np.repeat(batch.resetting, batch.n_agents)
-        if resetting.any():
+        acting = every_row
+        ended = batch.resetting
+        if ended.any():  # the copies the step resets: their policies start afresh, their actions unused
+            resetting = np.repeat(ended, batch.n_agents)
             aci.reset(resetting)
-        v_d = aci.act(obs.reshape(n_envs * batch.n_agents, -1), ~resetting).reshape(shape)
+            acting = ~resetting
+        v_d = aci.act(obs.reshape(rows, -1), acting).reshape(shape)
         obs, *_ = batch.step(v_d)
     wall = time.perf_counter() - t0
     ticks = steps * n_envs * cfg.substeps

@@ -275,8 +275,8 @@ def test_a_failed_step_ends_the_episode_and_reset_recovers(bookkeeping, monkeypa
     else:  # the one-copy runner's step failing after 3 ticks, as BatchRunner reports a copy's error
         real_step = fast_loop.BatchRunner.step
 
-        def failing_step(self, n, times, *args):
-            real_step(self, 3, times, *args)
+        def failing_step(self, n, times, *args, **kwargs):
+            real_step(self, 3, times, *args, **kwargs)
             return {0: SimulationError("MuJoCo error in mj_step: (test)")}
 
         monkeypatch.setattr(fast_loop.BatchRunner, "step", failing_step)

@@ -123,7 +123,7 @@ def test_the_compiled_bookkeeping_runs_the_references_episode(scenario, team, ov
                 _same(value, expected, name)
     _same(compiled.wrist_state(), reference.wrist_state(), "wrist_state")
     for io_c, io_r in zip(compiled.robots, reference.robots, strict=True):
-        for name in ("q", "v", "p_world_ee", "R_world_ee", "twist_ee_world", "J_ee_world"):
+        for name in ("q", "v", "p_world_ee", "R_world_ee", "twist_ee_world", "J_ee_world", "M", "nle", "g"):
             _same(getattr(io_c.state, name), getattr(io_r.state, name), name)
 
 

@@ -13,6 +13,7 @@ from cocarry_env.envs.batched import BatchedCoCarryEnv
 from cocarry_env.envs.registry import make
 from cocarry_env.errors import ActionError, ConfigError, SimulationError
 from cocarry_env.loop import compiled as fast_loop
+from cocarry_env.paths.paper import PathConfig
 from cocarry_env.paths.waypoints import Waypoint, WaypointPathConfig
 from cocarry_env.scenarios import build_config
 from cocarry_env.sensing.lidar import LaserConfig
@@ -157,6 +158,74 @@ def test_bad_actions_are_refused_and_change_nothing():
         batch.step(np.full((2, 1, 3), "x"))
     assert batch.times.tolist() == before.tolist()
     assert (batch.envs[0]._v_d == 0).all()
+
+
+def test_the_compiled_action_clip_is_the_bound_and_counts_active_copies_only():
+    """BatchRunner.clip_actions: numpy's clip to [-bound, bound], a count per robot whose action
+    it moved in the active copies only, and a non-finite entry refused by its flat index with
+    nothing written."""
+    batch = BatchedCoCarryEnv("straps", 3, num_threads=1, team="moca,kairos", **SHORT)
+    runner = fast_loop.BatchRunner([env.inner_loop for env in batch.envs], 1)
+    bound = batch.action_bound
+    rng = np.random.default_rng(5)
+    active = np.array([True, False, True])
+    counts = np.zeros((3, 2), dtype=np.int64)
+    expected = counts.copy()
+    out = np.zeros((3, 2, 3))
+    for _ in range(20):
+        raw = rng.uniform(-1.5, 1.5, (3, 2, 3)) * bound
+        assert runner.clip_actions(raw, bound, active, out, counts) == -1
+        np.testing.assert_array_equal(out, np.clip(raw, -bound, bound))
+        expected += (np.abs(raw) > bound).any(axis=2) & active[:, None]
+        np.testing.assert_array_equal(counts, expected)
+    assert expected[0].min() > 0 and expected[1].max() == 0
+    raw[2, 1, 0] = np.nan
+    before = out.copy()
+    assert runner.clip_actions(raw, bound, active, out, counts) == (2 * 2 + 1) * 3
+    np.testing.assert_array_equal(out, before)
+    np.testing.assert_array_equal(counts, expected)
+
+
+@pytest.mark.parametrize("bookkeeping", ["python", "compiled"])
+def test_copies_ending_at_different_steps_begin_again_as_their_single_envs(bookkeeping):
+    """Next-step autoreset with copy 0's path shorter: the copies' episodes end, and begin again,
+    at different steps, and every copy runs its single env's episodes. A non-finite action while
+    copy 0 waits for its reset is refused and changes nothing: the copy still waits."""
+    quick = PathConfig(backwards=0.05, sideways=0.0, down=0.0, up=0.0, start_delay=0.1, pause=0.0,
+                       end_hold=0.0)
+    options = [{"path": quick}, None]
+    batch = BatchedCoCarryEnv("straps", 2, num_threads=1, team="moca", bookkeeping=bookkeeping, **SHORT)
+    singles = [make("straps", team="moca", bookkeeping="python", **SHORT) for _ in range(2)]
+    batch.reset(seed=2, options=options)
+    for k, env in enumerate(singles):
+        env.reset(seed=2 + k, options=options[k])
+    rng = np.random.default_rng(0)
+    ended, refused = [0, 0], False
+    for step in range(400):
+        resetting = batch.resetting
+        if resetting.any() and not refused:
+            bad = np.zeros((2, 1, 3))
+            bad[1, 0, 1] = np.inf
+            times, clips = batch.times, [env._clipped.copy() for env in batch.envs]
+            with pytest.raises(ActionError, match="copy 1, agent 'moca_0' is not finite"):
+                batch.step(bad)
+            assert batch.resetting.tolist() == resetting.tolist() and batch.times.tolist() == times.tolist()
+            assert all((env._clipped == c).all() for env, c in zip(batch.envs, clips, strict=True))
+            refused = True
+        a = _actions(rng, 2, 1)
+        obs, rew, term, trunc, extra = batch.step(a)
+        for k, env in enumerate(singles):
+            if resetting[k]:  # this step began the copy's next episode (its action unused)
+                o, _ = env.reset(options=options[k])
+                np.testing.assert_allclose(obs[k, 0], o["moca_0"], rtol=0, atol=1e-9)
+                continue
+            o, r, te, tr, inf = env.step({"moca_0": a[k, 0]})
+            np.testing.assert_allclose(obs[k, 0], o["moca_0"], rtol=0, atol=1e-9, err_msg=f"step {step}")
+            assert rew[k, 0] == pytest.approx(r["moca_0"], abs=1e-9)
+            assert (term[k], trunc[k]) == (te["moca_0"], tr["moca_0"])
+            assert extra["actions_clipped"][k, 0] == inf["moca_0"]["actions_clipped"]
+            ended[k] += bool(te["moca_0"] or tr["moca_0"])
+    assert refused and ended[0] >= 3 and ended[1] >= 1 and ended[0] > ended[1]
 
 
 @pytest.mark.parametrize(("kwargs", "match"), [

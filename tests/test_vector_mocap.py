@@ -132,6 +132,30 @@ def test_faults_scheduled_after_the_reset_reach_the_compiled_bookkeeping():
     assert max(python[0] for _, python in mocaps) > 0.1  # a dropout's stale sample was read [s]
 
 
+def test_a_fault_scheduled_on_one_copy_reaches_that_copys_bookkeeping_only():
+    """A dropout scheduled mid-episode on copy 1's motion capture, while every copy runs: copy 1
+    then runs its Python reference's episode with the dropout, copy 0 its own without."""
+    over = {**COMPILED, "mocap": MocapConfig(latency=0.03, rate=60.0)}
+    batch = BatchedCoCarryEnv("straps", 2, num_threads=1, team="moca", **over)
+    singles = [make("straps", team="moca", bookkeeping="python", **over) for _ in range(2)]
+    batch.reset(seed=0)
+    for k, env in enumerate(singles):
+        env.reset(seed=k)
+    ages = []
+    for step in range(90):
+        if step == 20:
+            for m in (batch.envs[1].mocap, singles[1].mocap):
+                m.schedule_dropout(0.3, 0.3)
+        obs, *_ = batch.step(np.zeros((2, 1, 3)))
+        for k, env in enumerate(singles):
+            o, *_ = env.step({"moca_0": np.zeros(3)})
+            np.testing.assert_allclose(obs[k, 0], o["moca_0"], atol=1e-9, err_msg=f"step {step} copy {k}")
+        ages.append([batch.envs[k].mocap.age for k in range(2)])
+    ages = np.array(ages)
+    # copy 1's samples went stale, copy 0's did not [s]
+    assert ages[:, 1].max() > 0.25 > 0.05 > ages[:, 0].max()
+
+
 def test_the_angular_batch_refuses_translational_actions_and_learners():
     batch = BatchedCoCarryEnv("closet", 1, num_threads=1, team="moca",
                               **{**COMPILED, "action_mode": "twist_angular"})

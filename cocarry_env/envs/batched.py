@@ -92,11 +92,13 @@ from gymnasium.vector.utils import batch_space
 
 from cocarry_env.config.env import EnvConfig
 from cocarry_env.envs.actions import BatchedLearnerActions, action_bounds
+from cocarry_env.envs.book import BookClock
 from cocarry_env.envs.info_arrays import InfoArrays
 from cocarry_env.envs.parallel import CoCarryEnv
 from cocarry_env.errors import ActionError, ConfigError, SimulationError
 from cocarry_env.loop.compiled import STEP_REASONS, BatchRunner
 from cocarry_env.scenarios import build_config
+from cocarry_env.sensing.mocap import MotionCapture
 
 __all__ = ["AUTORESET_MODES", "BOOKKEEPINGS", "BatchedCoCarryEnv", "SingleAgentVectorEnv"]
 
@@ -177,8 +179,11 @@ class BatchedCoCarryEnv:
         #: Each robot's action bound, (3,) [m/s], or (6,) [m/s, rad/s] with ``twist_angular``.
         self.action_bound = action_bounds(first.angular)
         self.single_action_space = spaces.Box(-self.action_bound, self.action_bound, dtype=np.float64)
-        self._neg_bound = -self.action_bound
+        self._action_shape = (self.n_envs, self.n_agents, len(self.action_bound))
+        self._actions = np.zeros(self._action_shape)  # the step's clipped actions
         self._no_copy = np.zeros(self.n_envs, dtype=bool)  # (read-only use: no copy ended)
+        self._all_copies = np.ones(self.n_envs, dtype=bool)  # (read-only use: every copy steps)
+        self._steady = False  # every copy ran the last step and none ended: the next steps all
         self.num_threads = _default_threads(self.n_envs) if num_threads is None else num_threads
         self._runner = BatchRunner([env.inner_loop for env in self.envs], self.num_threads)
         self._obs = np.zeros((self.n_envs, self.n_agents, self.obs_dim))
@@ -199,8 +204,11 @@ class BatchedCoCarryEnv:
         self._part_keys = first.task.reward_terms
         self._info = (InfoArrays(self.n_envs, self.n_agents, first.human.region_names) if self.return_infos
                       else None)
-        for i, env in enumerate(self.envs):  # each copy's Book writes its infos into the batch's rows
-            env.bind_book_rows(self._info, i)
+        # Each copy's Book writes its infos into the batch's rows and counts the batch's steps.
+        self._book_clock = BookClock()
+        self._faults_epoch = MotionCapture.schedule_epoch  # (a copy's reset takes its schedule whole)
+        for i, env in enumerate(self.envs):
+            env.bind_book_rows(self._info, i, self._book_clock)
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | Sequence[int | None] | None = None,
@@ -224,6 +232,7 @@ class BatchedCoCarryEnv:
         self._ended[:] = False
         self._broken = None
         self._was_reset = True
+        self._steady = True
         return self._obs.copy(), ({"infos": self._infos_out(infos)} if self.return_infos else {})
 
     def _per_copy(self, value: Any, name: str, one: type) -> list[Any]:
@@ -293,9 +302,11 @@ class BatchedCoCarryEnv:
             raise ActionError("step() called before the first reset(); call reset() to start every copy")
         if self._broken:
             raise ActionError(f"{self._broken}: every copy's episode is over; call reset()")
-        a = self._check_actions(actions)
-        if self.bookkeeping == "compiled":
-            return self._step_compiled(a)
+        if self.bookkeeping == "compiled":  # (it checks the actions' values in its C++ clipping)
+            return self._step_compiled(self._as_actions(actions))
+        a = self._as_actions(actions)
+        if not np.isfinite(a).all():
+            raise self._not_finite(a)
         n = self.n_envs
         rewards = np.zeros((n, self.n_agents))
         terms = np.zeros(n, dtype=bool)
@@ -374,6 +385,7 @@ class BatchedCoCarryEnv:
                 env.abandon_episode()
             self._running[:] = False
             self._ended[:] = False
+            self._steady = False
             self._broken = f"copy {i} raised {type(exc).__name__} in the last step"
             raise
         return "physics_diverged"
@@ -383,31 +395,37 @@ class BatchedCoCarryEnv:
         """:meth:`step` with the bookkeeping in C++: ticks, sensing and bookkeeping of every
         copy in one threaded dispatch (:meth:`BatchRunner.step`)."""
         n = self.n_envs
+        # The common step (every copy running the last step and none ended: _steady) takes the
+        # fewest numpy calls: at a 1 kHz policy this Python is paid every tick.
+        every_copy = self._steady
+        if every_copy:
+            active = self._all_copies
+        else:
+            if self.autoreset_mode == "disabled" and not self._running.all():
+                ended = np.flatnonzero(~self._running).tolist()
+                raise ActionError(f"copies {ended} have ended; call reset()")
+            active = self._running & ~self._ended  # (a copy reset below sits this step out)
+            every_copy = bool(active.all())
+        # Clipped, and counted per active copy, in C++; a non-finite action refuses the step
+        # before anything changed.
+        if self._runner.clip_actions(a, self.action_bound, active, self._actions, self._clip_counts) >= 0:
+            raise self._not_finite(a)
+        self._book_clock.steps += 1  # (before the resets: a copy reset now has seen its Book)
         infos: list[list[dict] | None] = [None] * n
-        if self.autoreset_mode == "next_step" and self._ended.any():
+        if not every_copy and self.autoreset_mode == "next_step":
             for i in np.flatnonzero(self._ended):
                 infos[i] = self._reset_copy(int(i), None, self._options[i])
-        if self.autoreset_mode == "disabled" and not self._running.all():
-            raise ActionError(f"copies {np.flatnonzero(~self._running).tolist()} have ended; call reset()")
-        # The common step (every copy running, nothing clipped, no episode ending) takes the
-        # fewest numpy calls: at a 1 kHz policy this Python is paid every tick.
-        active = self._running & ~self._ended
-        active_flags = active.tolist()
-        every_copy = all(active_flags)
-        clipped = np.maximum(np.minimum(a, self.action_bound), self._neg_bound)
-        beyond = clipped != a
-        if beyond.any():
-            self._clip_counts += beyond.any(axis=2) & active[:, None]
-        for env, on in zip(self.envs, active_flags, strict=True):
-            if on:
+        if self._faults_epoch != MotionCapture.schedule_epoch:  # a fault scheduled on some mocap
+            for env in self.envs:
                 env.prepare_book_step()
+            self._faults_epoch = MotionCapture.schedule_epoch
         rewards, parts, codes = self._rewards, self._parts, self._codes
         if not every_copy:  # the step writes every active copy's entries
             rewards.fill(0.0)
             parts.fill(0.0)
             codes.fill(0)
-        self.last_errors = errors = self._runner.step(self.envs[0].substeps, self._times, active, clipped,
-                                                      self._obs, rewards, parts, codes)
+        self.last_errors = errors = self._runner.step(self.envs[0].substeps, self._times, active,
+                                                      self._actions, self._obs, rewards, parts, codes)
         reasons: list[str | None] = [None] * n
         if errors or codes.any():
             terms = codes >= 2
@@ -420,15 +438,18 @@ class BatchedCoCarryEnv:
                 terms[i] = True
             truncs = (codes == 1) & ~terms
             done = terms | truncs
+            any_done = bool(done.any())
         else:
-            terms, truncs, done = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), self._no_copy
+            terms, truncs = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+            done, any_done = self._no_copy, False
+        self._steady = every_copy and not any_done
         part_copies = parts.copy()
         extra: dict[str, Any] = {
             "termination_reason": reasons, "actions_clipped": self._clip_counts.copy(),
             "reward_parts": {k: part_copies[:, j] for j, k in enumerate(self._part_keys)}}
         if self.return_infos:
             self._compiled_infos(active, errors, codes, reasons, extra["reward_parts"], infos)
-        if done.any():
+        if any_done:
             self._running &= ~done
             if self.autoreset_mode == "same_step":
                 extra["final_obs"] = self._obs.copy()
@@ -438,7 +459,7 @@ class BatchedCoCarryEnv:
                 for i in np.flatnonzero(done):
                     infos[i] = self._reset_copy(int(i), None, self._options[i])
         if self.return_infos:
-            extra["infos"] = self._infos_out(infos) if self.info_form == "dicts" or done.any() else \
+            extra["infos"] = self._infos_out(infos) if self.info_form == "dicts" or any_done else \
                 self._info.snapshot()
         if self.autoreset_mode == "next_step":
             self._ended = done  # (self._no_copy when none ended: only ever cleared in place)
@@ -461,20 +482,23 @@ class BatchedCoCarryEnv:
                 extra["termination_reason"] = reasons[i]
                 infos[i] = self._info.dicts(int(i), env.human.path.label_names, extra)
 
-    def _check_actions(self, actions: Any) -> np.ndarray:
-        shape = (self.n_envs, self.n_agents, len(self.action_bound))
-        raw = np.asarray(actions)
+    def _as_actions(self, actions: Any) -> np.ndarray:
+        """The actions as float64 of the batch's shape (ActionError otherwise); their values are
+        checked by the step (:meth:`_not_finite`)."""
+        raw, shape = np.asarray(actions), self._action_shape
         if raw.dtype.kind not in "biuf":
             raise ActionError(f"actions must be real numbers of shape {shape}, got dtype {raw.dtype}")
         a = raw.astype(np.float64, copy=False)
         if a.shape != shape:
             raise ActionError(f"actions have shape {a.shape}, expected {shape} (n_envs, n_agents, "
                               f"{'6: v_d, omega_d' if shape[2] == 6 else '3: v_d'})")
-        if not np.isfinite(a).all():
-            k, j = np.argwhere(~np.isfinite(a).all(axis=2))[0]
-            raise ActionError(f"action of copy {k}, agent {self.agents[j]!r} is not finite: "
-                              f"{a[k, j].tolist()}")
         return a
+
+    def _not_finite(self, a: np.ndarray) -> ActionError:
+        """The error for actions ``a`` of which some entry is not finite, naming the first copy
+        and agent."""
+        k, j = np.argwhere(~np.isfinite(a).all(axis=2))[0]
+        return ActionError(f"action of copy {k}, agent {self.agents[j]!r} is not finite: {a[k, j].tolist()}")
 
     # ------------------------------------------------------------------ extras
     @property

@@ -14,7 +14,18 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["episode_book"]
+__all__ = ["BookClock", "episode_book"]
+
+
+class BookClock:
+    """The policy steps a compiled bookkeeping has taken, one counter per env or per batch (its
+    copies share it): an env's ``mocap`` and ``safety`` take the Book's state when read after a
+    step they have not seen. A counter, so the batch's step advances every copy at once."""
+
+    __slots__ = ("steps",)
+
+    def __init__(self) -> None:
+        self.steps = 0
 
 
 def episode_book(env: Any, info_rows: dict[str, np.ndarray] | None = None) -> dict[str, Any]:

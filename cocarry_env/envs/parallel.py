@@ -49,7 +49,7 @@ from pettingzoo import ParallelEnv
 from cocarry_env.config.env import EnvConfig
 from cocarry_env.envs.action_check import check_actions
 from cocarry_env.envs.actions import OMEGA_D_LIMIT, V_D_LIMIT
-from cocarry_env.envs.book import episode_book
+from cocarry_env.envs.book import BookClock, episode_book
 from cocarry_env.envs.info_arrays import InfoArrays, write_rows
 from cocarry_env.envs.infos import StepInfos
 from cocarry_env.envs.observations import ObservationWriter
@@ -220,7 +220,10 @@ class CoCarryEnv(ParallelEnv):
                              self._obs.reshape(1, n, self.obs_size), np.zeros((1, n)), np.zeros((1, 3, n)),
                              np.zeros(1, dtype=np.int32))
         self._book_faults = 0  # the motion capture's schedule_changes the Book has
-        self._mocap_behind = self._safety_behind = False
+        # The Book's steps (a batch's copies share the batch's clock) and the step whose state
+        # mocap and safety last took from it.
+        self._book_clock = BookClock()
+        self._mocap_seen = self._safety_seen = 0
         self._runner: BatchRunner | None = None
         self._loop = self._make_loop()
 
@@ -318,7 +321,7 @@ class CoCarryEnv(ParallelEnv):
             self.np_random, _ = seeding.np_random(int(seed))
             self._draw_rng = np.random.default_rng((int(seed), _DRAW_STREAM))
         self._episode_inputs = None
-        self._mocap_behind = self._safety_behind = False  # the models start the episode afresh
+        self._mocap_seen = self._safety_seen = self._book_clock.steps  # the models start afresh
         inputs = reset_inputs(seed, options, self.np_random, self._draw_rng)
         merged, self.randomisation_params = draw_options(self.config, seed, self._draw_rng,
                                                          {} if options is None else options)
@@ -428,17 +431,18 @@ class CoCarryEnv(ParallelEnv):
                 io.set_base_velocity(self.data, clipped[:3])
                 io.set_arm_command(self.data, clipped[3:])
         self.prepare_book_step()
+        self._book_clock.steps += 1
         if self._runner is None:
             self._runner = BatchRunner([self._loop], 1)
         time[0] = self.time
-        errors = self._runner.step(self._n_sub, time, active, actions, obs, rewards, parts, codes, twist)
+        # full_states: the robots' dynamics terms too, which a single env's states keep
+        errors = self._runner.step(self._n_sub, time, active, actions, obs, rewards, parts, codes, twist,
+                                   full_states=True)
         if errors:
             self.fail_step(errors[0], float(time[0]))
         self.time = float(time[0])
         code = int(codes[0])
         reason = STEP_REASONS[code]
-        if code != 3:  # the robots' dynamics terms too (the Book's pass is kinematics only)
-            self._loop.read_states()
         rows["actions_clipped"][:] = self._clipped
         self._infos.measure_compiled(rows, self.time, sensed=code != 3)
         extra: dict[str, Any] = {k: parts[0, j] for j, k in enumerate(self.task.reward_terms)}
@@ -456,21 +460,25 @@ class CoCarryEnv(ParallelEnv):
         return obs_out, out_rewards, terms, truncs, out_infos
 
     def prepare_book_step(self) -> None:
-        """Before a step on the compiled bookkeeping (this env's, or its batch's): hand the Book
-        the motion capture's scripted faults if some were scheduled since
-        (:meth:`MotionCapture.schedule_dropout`, :meth:`MotionCapture.freeze` after the reset),
-        and take ``mocap``'s and ``safety``'s state from the Book when they are next read."""
+        """Before a step on the compiled bookkeeping (this env's, or its batch's, which calls it
+        only when some motion capture's schedule changed: ``MotionCapture.schedule_epoch``): hand
+        the Book the motion capture's scripted faults if some were scheduled since
+        (:meth:`MotionCapture.schedule_dropout`, :meth:`MotionCapture.freeze` after the reset)."""
         if self._mocap.schedule_changes != self._book_faults:
             self._loop.set_book_scripted_faults(*self._mocap.scripted_windows())
             self._book_faults = self._mocap.schedule_changes
-        self._mocap_behind = self._safety_behind = True
 
-    def bind_book_rows(self, infos: InfoArrays | None, index: int = 0) -> None:
+    def bind_book_rows(self, infos: InfoArrays | None, index: int = 0,
+                       clock: BookClock | None = None) -> None:
         """The info arrays the compiled bookkeeping writes this env's infos into from the next
         reset on: a batch's, copy ``index``'s rows (None: no infos, for a batch without them,
-        whose copies are then stepped only by the batch)."""
+        whose copies are then stepped only by the batch), and the batch's ``clock`` (its steps:
+        ``mocap`` and ``safety`` take the Book's state when read after one)."""
         self._book_infos, self._book_index = infos, index
         self._book_rows = None if infos is None else infos.rows(index)
+        if clock is not None:
+            self._book_clock = clock
+            self._mocap_seen = self._safety_seen = clock.steps
 
     # The step in parts (what step() runs, public for the batched env's Python bookkeeping,
     # which runs the ticks and the loop's sensing of many copies itself).
@@ -664,9 +672,9 @@ class CoCarryEnv(ParallelEnv):
         (:meth:`MotionCapture.schedule_dropout`, :meth:`MotionCapture.freeze`, also after the
         reset). On the compiled bookkeeping its readouts (``reported_velocity``, ``age``,
         ``fresh``, ...) are the bookkeeping's, taken when this property is read."""
-        if self._mocap_behind:
+        if self._mocap_seen != self._book_clock.steps:
             self._mocap.adopt_readout(self._loop.book_mocap_state())
-            self._mocap_behind = False
+            self._mocap_seen = self._book_clock.steps
         return self._mocap
 
     @property
@@ -674,9 +682,9 @@ class CoCarryEnv(ParallelEnv):
         """The human-safety monitor of this env (:class:`cocarry_env.sensing.safety.HumanSafetyMonitor`:
         peaks, events, the stop request since the reset). On the compiled bookkeeping its state
         is the bookkeeping's, taken when this property is read (its ``status`` is then None)."""
-        if self._safety_behind:
+        if self._safety_seen != self._book_clock.steps:
             self._safety.adopt_book_state(self._loop.book_safety_state())
-            self._safety_behind = False
+            self._safety_seen = self._book_clock.steps
         return self._safety
 
     def wrist_state(self) -> dict[str, np.ndarray]:

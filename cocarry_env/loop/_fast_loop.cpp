@@ -797,11 +797,13 @@ class FastLoop {
   // actions (n_robots, action_width()) into v_d (and omega_d), the ticks, then the bookkeeping (struct Book) into obs
   // (n_robots, obs_dim), reward (n_robots,), parts (3, n_robots: alignment, force,
   // smoothness) and code (0 running, 1 truncated, 2 dropped, 3 diverged, 4 protective stop).
-  // Returns the time.
+  // Returns the time. With full_states every robot's Python RobotState also gets M, nle and g
+  // (read_states in place of read_poses: the same pass, with the dynamics terms), as the single
+  // env keeps them; a batch copy keeps the kinematics only.
   // The order is CoCarryEnv.step's: each call below mirrors the cocarry_env.task.rules
   // function (or the sensing model) of the same name.
-  double book_step(int n, double t, bool twist_mode, const double* action, double* times, double* vh,
-                   double* obs, double* reward, double* parts, int* code) {
+  double book_step(int n, double t, bool twist_mode, bool full_states, const double* action, double* times,
+                   double* vh, double* obs, double* reward, double* parts, int* code) {
     if (!book_.on) throw std::runtime_error("book_step before set_book");
     auto& b = book_;
     const int n_rob = n_robots();
@@ -819,7 +821,10 @@ class FastLoop {
     bool dropped = false;
     if (!is_diverged) {
       read_sensors();
-      read_poses();
+      if (full_states)
+        read_states();
+      else
+        read_poses();
       for (int i = 0; i < n_rob; ++i) {
         const Robot& r = robots_[i];
         double* o = obs + static_cast<py::ssize_t>(r.row) * b.obs_dim;
@@ -1508,7 +1513,7 @@ class BatchStepper {
   py::list step(int n, py::array_t<double> t, py::array_t<bool> active, bool twist_mode,
                 py::array_t<double, py::array::c_style> actions, py::array_t<double, py::array::c_style> obs,
                 py::array_t<double, py::array::c_style> rewards, py::array_t<double, py::array::c_style> parts,
-                py::array_t<int, py::array::c_style> codes) {
+                py::array_t<int, py::array::c_style> codes, bool full_states) {
     const auto count = check_masks(t, active);
     if (n < 0 || n > times_[0].size) throw std::invalid_argument("BatchStepper.step: n outside the tick buffers");
     const auto n_rob = static_cast<py::ssize_t>(loops_[0]->n_robots());
@@ -1525,10 +1530,43 @@ class BatchStepper {
     double* pt = parts.mutable_data();
     int* cd = codes.mutable_data();
     dispatch(count, active.data(), true, [&](int i) {
-      tp[i] = loops_[i]->book_step(n, tp[i], twist_mode, act + width * n_rob * i, times_[i].data, v_h_[i].data,
-                                   ob + obs_dim * n_rob * i, rw + n_rob * i, pt + 3 * n_rob * i, cd + i);
+      tp[i] = loops_[i]->book_step(n, tp[i], twist_mode, full_states, act + width * n_rob * i, times_[i].data,
+                                   v_h_[i].data, ob + obs_dim * n_rob * i, rw + n_rob * i, pt + 3 * n_rob * i, cd + i);
     }, tp);
     return failed(count);
+  }
+
+  // The batched env's action rule in one pass, before a step: raw (n_copies, n_robots, width)
+  // clipped to [-bound, bound] into out (same shape), and each active copy's robots whose action
+  // was clipped counted in counts (n_copies, n_robots) int64. A non-finite entry anywhere
+  // changes nothing (the step is refused whole) and returns its flat index; else -1.
+  py::ssize_t clip_actions(py::array_t<double, py::array::c_style> raw, py::array_t<double, py::array::c_style> bound,
+                           py::array_t<bool> active, py::array_t<double, py::array::c_style> out,
+                           py::array_t<long long, py::array::c_style> counts) const {
+    const auto count = static_cast<py::ssize_t>(loops_.size());
+    const auto n_rob = static_cast<py::ssize_t>(loops_[0]->n_robots());
+    const auto width = bound.size();
+    if (raw.ndim() != 3 || raw.shape(0) != count || raw.shape(1) != n_rob || raw.shape(2) != width ||
+        out.size() != raw.size() || active.ndim() != 1 || active.shape(0) != count || counts.size() != count * n_rob)
+      throw std::invalid_argument("BatchStepper.clip_actions: arrays misshapen");
+    const double* a = raw.data();
+    for (py::ssize_t k = 0; k < raw.size(); ++k)
+      if (!std::isfinite(a[k])) return k;
+    const double* b = bound.data();
+    const bool* on = active.data();
+    double* o = out.mutable_data();
+    long long* c = counts.mutable_data();
+    for (py::ssize_t i = 0; i < count; ++i)
+      for (py::ssize_t j = 0; j < n_rob; ++j) {
+        bool clipped = false;
+        for (py::ssize_t w = 0; w < width; ++w) {
+          const py::ssize_t k = (i * n_rob + j) * width + w;
+          o[k] = std::min(std::max(a[k], -b[w]), b[w]);
+          clipped = clipped || o[k] != a[k];
+        }
+        if (clipped && on[i]) ++c[i * n_rob + j];
+      }
+    return -1;
   }
 
   // Raise copy i's exception from the last run or sense.
@@ -1728,6 +1766,7 @@ PYBIND11_MODULE(_fast_loop, m) {
       .def("run", &BatchStepper::run)
       .def("sense", &BatchStepper::sense)
       .def("step", &BatchStepper::step)
+      .def("clip_actions", &BatchStepper::clip_actions)
       .def("rethrow", &BatchStepper::rethrow)
       .def_property_readonly("n_copies", &BatchStepper::n_copies)
       .def_property_readonly("n_threads", &BatchStepper::n_threads);

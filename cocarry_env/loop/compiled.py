@@ -396,7 +396,7 @@ class BatchRunner:
 
     def step(self, n: int, times: np.ndarray, active: np.ndarray, actions: np.ndarray, obs: np.ndarray,
              rewards: np.ndarray, parts: np.ndarray, codes: np.ndarray,
-             twist_mode: bool = True) -> dict[int, BaseException]:
+             twist_mode: bool = True, full_states: bool = False) -> dict[int, BaseException]:
         """One policy step of every active copy in one C++ dispatch, ticks and bookkeeping
         (:meth:`CompiledLoop.set_book` first, at every reset): the twist actions (n_copies, n_robots,
         3), or (n_copies, n_robots, 6) ``[v_d, omega_d]`` with the angular extension, in; observations
@@ -405,9 +405,20 @@ class BatchRunner:
         object dropped, 3 physics diverged, 4 protective stop) out, in place. Returns the copies
         that raised, with their errors. ``twist_mode=False`` (``action_mode="joint"``: the
         actuator commands already in MjData, the actions zero) runs the ticks without the
-        whole-body controllers."""
-        return self._errors(self._stepper.step(n, times, active, twist_mode, actions, obs, rewards, parts,
-                                               codes))
+        whole-body controllers. ``full_states`` also writes every robot's dynamics terms (``M``,
+        ``nle``, ``g``) into its ``RobotState``, in the same Pinocchio pass; without it the states
+        get the kinematics only (joints, hand pose, twist, Jacobian)."""
+        failed = self._stepper.step(n, times, active, twist_mode, actions, obs, rewards, parts, codes,
+                                    full_states)
+        return self._errors(failed) if failed else {}
+
+    def clip_actions(self, raw: np.ndarray, bound: np.ndarray, active: np.ndarray, out: np.ndarray,
+                     counts: np.ndarray) -> int:
+        """The batched env's action rule in one C++ pass: ``raw`` (n_copies, n_robots, width)
+        float64 clipped to ``[-bound, bound]`` into ``out``, and every active copy's robots whose
+        action was clipped counted in ``counts`` (n_copies, n_robots) int64. Returns -1, or the
+        flat index of the first entry of ``raw`` that is not finite (nothing is then written)."""
+        return self._stepper.clip_actions(raw, bound, active, out, counts)
 
     def _errors(self, failed: list[int]) -> dict[int, BaseException]:
         errors = {}

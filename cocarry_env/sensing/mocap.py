@@ -218,6 +218,11 @@ class MotionCapture:
             and delivery.
     """
 
+    #: Counts the faults scheduled on any MotionCapture (:meth:`schedule_dropout`, :meth:`freeze`):
+    #: a batch on the compiled bookkeeping reads this one number each step and asks its copies'
+    #: models for their schedules only when it moved.
+    schedule_epoch = 0
+
     def __init__(self, config: MocapConfig | None = None, physics_dt: float = 1e-3) -> None:
         self.config = MocapConfig() if config is None else config
         self.physics_dt = _positive("MotionCapture", "physics_dt", physics_dt)
@@ -334,6 +339,7 @@ class MotionCapture:
         duration = _positive("schedule_dropout", "duration", duration)
         self._dropouts.add(t_start, t_start + duration)
         self._schedule_changes += 1
+        MotionCapture.schedule_epoch += 1
 
     def freeze(self, t_start: float, duration: float) -> None:
         """Stick the sensor: samples measured in ``[t_start, t_start + duration)`` arrive on
@@ -350,6 +356,7 @@ class MotionCapture:
         duration = _positive("freeze", "duration", duration)
         self._freezes.add(t_start, t_start + duration)
         self._schedule_changes += 1
+        MotionCapture.schedule_epoch += 1
 
     @property
     def schedule_changes(self) -> int:
