@@ -1,6 +1,7 @@
 """The per-scenario part of ``cocarry-bench speed`` (issue 25): every scenario, with the laser
 scanner and sensing faults on, in the batched env and the single env, as ratios to a raw
-``mj_step`` of the same model measured in the same call.
+``mj_step`` of the same model measured in bursts between the pieces of the same call
+(:func:`benchmarks.speed_vector.batched_ticks`).
 
 For each scenario of :data:`cocarry_env.scenarios.SCENARIO_NAMES` (MOCA + Kairos, ACI on every
 robot: compiled built-ins in the batch, the Python policies with the single env), twice: as

@@ -3,9 +3,14 @@
 * Ticks per second per core of :class:`~cocarry_env.envs.batched.BatchedCoCarryEnv` (MOCA + Kairos,
   ACI on every robot through the compiled :class:`~cocarry_env.loop.builtin_policies.BuiltinPolicies`)
   at ``policy_hz`` 100 and 1000, with 1 and 2 threads, and the tick (wall time per physics
-  tick per thread) as a multiple of a raw ``mj_step`` of the same model measured just before.
+  tick per thread) as a multiple of a raw ``mj_step`` of the same model: the stepping is cut in
+  :data:`PIECES` pieces, each after a burst of raw steps, and the ratio is the median of the
+  pieces' (ratios between two runs, e.g. 2 threads over 1, are taken on these).
 * The same for the single env (:class:`~cocarry_env.envs.parallel.CoCarryEnv` with the Python ACI), in
   the same repeat.
+* What the two cores give without threads, in the same repeat (:class:`ProcessPair`): two
+  processes stepping half the copies each, over one alone. On a VM whose second core is shared
+  with other tenants this is the ceiling the 2-over-1-thread figure is read against.
 * PPO robot steps per second with the shared residual policy on the batched VecEnv
   (:class:`~training.vec_env.BatchedSharedPolicyVecEnv`) and on the worker-process one
   (:class:`~training.vec_env.SharedPolicyVecEnv`), same copies, same settings.
@@ -32,15 +37,36 @@ import numpy as np
 TEAM = "moca,kairos"
 
 
-def _raw_step_us(env, n: int = 3000) -> float:
-    import mujoco
+# The measured stepping is cut into this many pieces, each after a burst of raw mj_steps: the
+# shared machine's speed drifts by 10-30 % between seconds, so each ratio's two sides are
+# measured next to each other and the ratio is the median of the pieces'.
+PIECES = 5
 
-    m, d = env.model, mujoco.MjData(env.model)
-    mujoco.mj_setState(m, d, _state(env), mujoco.mjtState.mjSTATE_INTEGRATION)
-    t0 = time.perf_counter()
-    for _ in range(n):
-        mujoco.mj_step(m, d)
-    return (time.perf_counter() - t0) / n * 1e6
+
+class RawStep:
+    """A raw ``mj_step`` of an env's model from its (settled) state, on an MjData of its own."""
+
+    def __init__(self, env) -> None:
+        import mujoco
+
+        self._mujoco = mujoco
+        self._m, self._d = env.model, mujoco.MjData(env.model)
+        self._state = _state(env)
+
+    def us(self, n: int = 600) -> float:
+        """The wall time of one raw step [us], over ``n`` from the state."""
+        mujoco = self._mujoco
+        mujoco.mj_setState(self._m, self._d, self._state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        t0 = time.perf_counter()
+        for _ in range(n):
+            mujoco.mj_step(self._m, self._d)
+        return (time.perf_counter() - t0) / n * 1e6
+
+
+def _pieces(steps: int) -> list[int]:
+    """``steps`` cut into at most PIECES near-equal pieces."""
+    k = max(1, min(PIECES, steps))
+    return [steps // k + (1 if j < steps % k else 0) for j in range(k)]
 
 
 def _state(env) -> np.ndarray:
@@ -52,11 +78,9 @@ def _state(env) -> np.ndarray:
     return state
 
 
-def batched_ticks(scenario: str, n_envs: int, threads: int, policy_hz: float, seconds: float,
-                  team: str = TEAM, **overrides) -> dict:
-    """Ticks/s per thread of the batched env with the compiled ACI on every robot, and the
-    tick over a raw ``mj_step`` of the same (settled) model measured in the same call
-    (``overrides``: :func:`cocarry_env.make`'s, e.g. sensing faults)."""
+def _aci_batch(scenario: str, n_envs: int, threads: int, policy_hz: float, team: str = TEAM, **overrides):
+    """A reset batched env and the compiled default policy (aci; aci_rot with twist_angular)
+    of every robot of every copy."""
     from cocarry_env.envs.agents import default_policy
     from cocarry_env.envs.batched import BatchedCoCarryEnv
     from cocarry_env.loop.builtin_policies import BuiltinPolicies
@@ -64,19 +88,15 @@ def batched_ticks(scenario: str, n_envs: int, threads: int, policy_hz: float, se
     batch = BatchedCoCarryEnv(scenario, n_envs, num_threads=threads, team=team, policy_hz=policy_hz,
                               **overrides)
     obs, _ = batch.reset(seed=0)
-    cfg = batch.config
-    # Every robot's default policy (aci; aci_rot with twist_angular), compiled.
     aci = BuiltinPolicies.from_policies([default_policy(batch.envs[0], a) for a in batch.agents] * n_envs)
-    raw = _raw_step_us(batch.envs[0])
-    steps = int(round(seconds * policy_hz))
-    shape = (n_envs, batch.n_agents, aci.width)
-    # The C++ share: the runner's threaded calls (ticks, sensing and, with the compiled
-    # bookkeeping, the whole step in one call).
-    in_cpp = {"t": 0.0}
-    runner = batch._runner
-    for name in ("run", "sense", "step"):
-        setattr(runner, name, _timed(in_cpp, getattr(runner, name)))
-    rows = n_envs * batch.n_agents
+    return batch, aci, obs
+
+
+def _step_with_aci(batch, aci, obs: np.ndarray, steps: int) -> tuple[float, np.ndarray]:
+    """``steps`` policy steps of ``batch`` with ``aci`` acting on every robot; the wall time
+    [s] and the last observations."""
+    rows = batch.n_envs * batch.n_agents
+    shape = (batch.n_envs, batch.n_agents, aci.width)
     every_row = np.ones(rows, dtype=bool)
     t0 = time.perf_counter()
     for _ in range(steps):
@@ -88,16 +108,89 @@ def batched_ticks(scenario: str, n_envs: int, threads: int, policy_hz: float, se
             acting = ~resetting
         v_d = aci.act(obs.reshape(rows, -1), acting).reshape(shape)
         obs, *_ = batch.step(v_d)
-    wall = time.perf_counter() - t0
-    ticks = steps * n_envs * cfg.substeps
+    return time.perf_counter() - t0, obs
+
+
+def batched_ticks(scenario: str, n_envs: int, threads: int, policy_hz: float, seconds: float,
+                  team: str = TEAM, **overrides) -> dict:
+    """Ticks/s per thread of the batched env with the compiled ACI on every robot, and the
+    tick over a raw ``mj_step`` of the same (settled) model measured in the same call
+    (``overrides``: :func:`cocarry_env.make`'s, e.g. sensing faults)."""
+    batch, aci, obs = _aci_batch(scenario, n_envs, threads, policy_hz, team, **overrides)
+    raw_step = RawStep(batch.envs[0])
+    steps = int(round(seconds * policy_hz))
+    # The C++ share: the runner's threaded calls (ticks, sensing and, with the compiled
+    # bookkeeping, the whole step in one call).
+    in_cpp = {"t": 0.0}
+    runner = batch._runner
+    for name in ("run", "sense", "step"):
+        setattr(runner, name, _timed(in_cpp, getattr(runner, name)))
+    wall, raws, ratios, cpp_ratios = 0.0, [], [], []
+    for piece in _pieces(steps):
+        raws.append(raw_step.us())
+        cpp_before = in_cpp["t"]
+        spent, obs = _step_with_aci(batch, aci, obs, piece)
+        wall += spent
+        ticks = piece * n_envs * batch.config.substeps
+        ratios.append(spent / ticks * 1e6 * threads / raws[-1])
+        cpp_ratios.append((in_cpp["t"] - cpp_before) / ticks * 1e6 * threads / raws[-1])
+    ticks = steps * n_envs * batch.config.substeps
     tick_us = wall / ticks * 1e6 * threads  # per core
     batch.close()
     cpp_us = in_cpp["t"] / ticks * 1e6 * threads
-    return {"ticks_per_s_per_core": 1e6 / tick_us, "tick_us_per_core": tick_us, "raw_mj_step_us": raw,
-            "tick_over_mj_step": tick_us / raw, "policy_steps_per_s": steps * n_envs / wall,
-            "cpp_tick_us_per_core": cpp_us, "cpp_tick_over_mj_step": cpp_us / raw,
+    return {"ticks_per_s_per_core": 1e6 / tick_us, "tick_us_per_core": tick_us,
+            "raw_mj_step_us": statistics.median(raws), "tick_over_mj_step": statistics.median(ratios),
+            "policy_steps_per_s": steps * n_envs / wall,
+            "cpp_tick_us_per_core": cpp_us, "cpp_tick_over_mj_step": statistics.median(cpp_ratios),
             "python_share": 1.0 - in_cpp["t"] / wall,
             "bookkeeping": batch.bookkeeping}
+
+
+def _ticks_worker(conn, scenario: str, n_envs: int, steps: int) -> None:
+    """A process holding one 1-thread batch: each message runs ``steps`` policy steps and
+    answers the tick [us]; None ends it."""
+    batch, aci, obs = _aci_batch(scenario, n_envs, 1, 100.0)
+    _, obs = _step_with_aci(batch, aci, obs, 20)  # warm
+    conn.send("ready")
+    while conn.recv() is not None:
+        wall, obs = _step_with_aci(batch, aci, obs, steps)
+        conn.send(wall / (steps * n_envs * batch.config.substeps) * 1e6)
+    batch.close()
+
+
+class ProcessPair:
+    """What the machine's two cores give without threads: two processes, each stepping half the
+    copies on one thread, measured alone and both at once (:meth:`scaling`). The reference the
+    threaded batch's 2-over-1 figure is read against on a machine whose second core may be
+    shared with other tenants."""
+
+    def __init__(self, scenario: str, n_envs: int, seconds: float) -> None:
+        ctx = mp.get_context("spawn")
+        steps = int(round(seconds * 100.0))
+        self._conns, self._procs = [], []
+        for _ in range(2):
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_ticks_worker, args=(child, scenario, max(1, n_envs // 2), steps))
+            proc.start()
+            self._conns.append(parent)
+            self._procs.append(proc)
+        for conn in self._conns:
+            conn.recv()
+
+    def scaling(self) -> float:
+        """Two processes' ticks per second over one's, measured now (one alone, then both)."""
+        self._conns[0].send("go")
+        alone = self._conns[0].recv()
+        for conn in self._conns:
+            conn.send("go")
+        both = [conn.recv() for conn in self._conns]
+        return 2 * alone / statistics.mean(both)
+
+    def close(self) -> None:
+        for conn in self._conns:
+            conn.send(None)
+        for proc in self._procs:
+            proc.join()
 
 
 def _timed(acc: dict[str, float], fn):
@@ -145,23 +238,30 @@ def single_ticks(scenario: str, policy_hz: float, seconds: float, team: str = TE
     env = make(scenario, team=team, policy_hz=policy_hz, **overrides)
     obs, _ = env.reset(seed=0)
     policies = resolve_policies(env, None)
-    raw = _raw_step_us(env)
+    raw_step = RawStep(env)
     steps = int(round(seconds * policy_hz))
-    in_step = 0.0
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        if not env.agents:
-            obs, _ = env.reset()
-        actions = {a: policies[a].act(obs[a]) for a in env.agents}
-        t1 = time.perf_counter()
-        obs, *_ = env.step(actions)
-        in_step += time.perf_counter() - t1
-    wall = time.perf_counter() - t0
-    ticks = steps * env.config.substeps
-    tick_us, env_us = wall / ticks * 1e6, in_step / ticks * 1e6
-    return {"ticks_per_s_per_core": 1e6 / tick_us, "tick_us_per_core": tick_us, "raw_mj_step_us": raw,
-            "tick_over_mj_step": tick_us / raw, "env_tick_over_mj_step": env_us / raw,
-            "bookkeeping": env.bookkeeping}
+    wall = in_step = 0.0
+    raws, ratios, env_ratios = [], [], []
+    for piece in _pieces(steps):
+        raws.append(raw_step.us())
+        piece_in_step = 0.0
+        t0 = time.perf_counter()
+        for _ in range(piece):
+            if not env.agents:
+                obs, _ = env.reset()
+            actions = {a: policies[a].act(obs[a]) for a in env.agents}
+            t1 = time.perf_counter()
+            obs, *_ = env.step(actions)
+            piece_in_step += time.perf_counter() - t1
+        spent = time.perf_counter() - t0
+        wall, in_step = wall + spent, in_step + piece_in_step
+        ticks = piece * env.config.substeps
+        ratios.append(spent / ticks * 1e6 / raws[-1])
+        env_ratios.append(piece_in_step / ticks * 1e6 / raws[-1])
+    tick_us = wall / (steps * env.config.substeps) * 1e6
+    return {"ticks_per_s_per_core": 1e6 / tick_us, "tick_us_per_core": tick_us,
+            "raw_mj_step_us": statistics.median(raws), "tick_over_mj_step": statistics.median(ratios),
+            "env_tick_over_mj_step": statistics.median(env_ratios), "bookkeeping": env.bookkeeping}
 
 
 def ppo_rate(kind: str, n_envs: int, threads: int, timesteps: int) -> float:
@@ -227,7 +327,10 @@ def measure(repeats: int = 3, seconds: float = 5.0, n_envs: int = 4, ppo_timeste
             ppo_copies: int = 2) -> dict:
     """Every figure, ``repeats`` times interleaved (median, min, max); ratios within a repeat."""
     runs: dict[str, list[dict]] = {}
+    pair = ProcessPair("straps", n_envs, seconds)
+    processes: list[float] = []
     for _ in range(repeats):
+        processes.append(pair.scaling())
         for hz in (100.0, 1000.0):
             secs = seconds if hz == 100.0 else seconds / 5
             runs.setdefault(f"single_{hz:g}hz", []).append(single_ticks("straps", hz, secs))
@@ -240,13 +343,16 @@ def measure(repeats: int = 3, seconds: float = 5.0, n_envs: int = 4, ppo_timeste
         out["runs"][key] = {k: _stats([v[k] for v in values]) for k, x in values[0].items()
                             if isinstance(x, float)}
     b1, b2, b1k = (runs[k] for k in ("batched_100hz_1t", "batched_100hz_2t", "batched_1000hz_1t"))
-    out["threads_2_over_1"] = _stats([(two["ticks_per_s_per_core"] * 2) / one["ticks_per_s_per_core"]
+    # Each run's tick over its own raw steps: the machine's drift between the runs cancels.
+    out["threads_2_over_1"] = _stats([2 * one["tick_over_mj_step"] / two["tick_over_mj_step"]
                                       for one, two in zip(b1, b2, strict=True)])
-    out["threads_2_over_1_cpp_part"] = _stats([2 * one["cpp_tick_us_per_core"] / two["cpp_tick_us_per_core"]
+    pair.close()
+    out["processes_2_over_1"] = _stats(processes)
+    out["threads_2_over_1_cpp_part"] = _stats([2 * one["cpp_tick_over_mj_step"] / two["cpp_tick_over_mj_step"]
                                                for one, two in zip(b1, b2, strict=True)])
-    out["policy_1khz_over_100hz_tick"] = _stats([k["tick_us_per_core"] / h["tick_us_per_core"]
+    out["policy_1khz_over_100hz_tick"] = _stats([k["tick_over_mj_step"] / h["tick_over_mj_step"]
                                                  for h, k in zip(b1, b1k, strict=True)])
-    out["batched_over_single_tick"] = _stats([s["tick_us_per_core"] / b["tick_us_per_core"]
+    out["batched_over_single_tick"] = _stats([s["tick_over_mj_step"] / b["tick_over_mj_step"]
                                               for s, b in zip(runs["single_100hz"], b1, strict=True)])
     ppo = {"batched": [], "processes": []}
     if importlib.util.find_spec("stable_baselines3") is not None:  # the rl extra
@@ -299,7 +405,8 @@ def print_report(out: dict) -> None:
               f"{r['tick_over_mj_step']['median']:5.2f}x raw mj_step "
               f"({r['raw_mj_step_us']['median']:.1f} us){cpp}")
     print(f"2 threads / 1 thread          {out['threads_2_over_1']['median']:.2f}x "
-          f"(the C++ part alone {out['threads_2_over_1_cpp_part']['median']:.2f}x)")
+          f"(the C++ part alone {out['threads_2_over_1_cpp_part']['median']:.2f}x; two processes of "
+          f"half the copies over one: {out['processes_2_over_1']['median']:.2f}x)")
     print(f"policy 1 kHz / 100 Hz tick    {out['policy_1khz_over_100hz_tick']['median']:.2f}x")
     print(f"single tick / batched tick    {out['batched_over_single_tick']['median']:.2f}x")
     if out["ppo_robot_steps_per_s"] is None:

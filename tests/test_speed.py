@@ -37,6 +37,8 @@ def test_speed_benchmark_reports_every_target(tmp_path):
         assert set(batched["runs"]) == {f"{env}_{hz}hz{t}" for hz in (100, 1000) for env, t in kinds}
         assert all(r["tick_over_mj_step"]["median"] > 0 for r in batched["runs"].values())
         assert batched["memory_per_copy_mb"] > 0
+        # the threads' figure beside the machine's own two-core figure, measured alike
+        assert batched["processes_2_over_1"]["median"] > 0 and batched["threads_2_over_1"]["median"] > 0
         import importlib.util
 
         if importlib.util.find_spec("stable_baselines3") is None:  # said, not measured
@@ -88,3 +90,12 @@ def test_policy_benchmark_times_every_compiled_policy_against_its_python_loop():
     for r in result.values():
         assert r["compiled_us"] > 0 and r["python_us"] > 0 and r["n_slots"] == 4
         assert r["speedup"] == r["python_us"] / r["compiled_us"]
+
+
+def test_a_ratio_is_measured_in_pieces_that_cover_every_step():
+    from benchmarks.speed_vector import PIECES, _pieces
+
+    for steps in (1, 3, PIECES, 7, 1000, 2001):
+        pieces = _pieces(steps)
+        assert sum(pieces) == steps and len(pieces) == min(steps, PIECES)
+        assert max(pieces) - min(pieces) <= 1

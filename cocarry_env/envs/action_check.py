@@ -3,6 +3,8 @@ clipped to the space (a bad one raises ActionError and changes nothing)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from gymnasium import spaces
 
@@ -44,8 +46,15 @@ def check_actions(actions: dict[str, np.ndarray], agents: list[str],
                     f"action for {agent!r} must be real numbers of shape {space.shape}") from None
             if a.shape != space.shape:
                 raise ActionError(f"action for {agent!r} has shape {a.shape}, expected {space.shape}")
-        if not np.logical_and.reduce(np.isfinite(a)):
+        # On the few entries of an action, Python's float checks cost less than numpy's calls
+        # (this runs every policy step, for every robot).
+        values = a.ravel().tolist()
+        if not all(map(math.isfinite, values)):
             raise ActionError(f"action for {agent!r} is not finite: {a.tolist()} (shape {space.shape})")
-        clipped = np.clip(a, space.low, space.high)
-        checked.append((clipped, not np.array_equal(clipped, a)))
+        low, high = space.low, space.high
+        bounds = zip(values, low.ravel().tolist(), high.ravel().tolist(), strict=True)
+        if all(lo <= x <= hi for x, lo, hi in bounds):
+            checked.append((a.copy(), False))
+        else:
+            checked.append((np.clip(a, low, high), True))
     return checked

@@ -64,18 +64,22 @@ class InfoArrays:
             **{k: np.zeros(shape + trailing.get(k, ())) for k in _FLOATS},
             **{k: np.zeros(shape + trailing.get(k, ()), dtype=np.int64) for k in _INTS},
             "object_on_floor": np.zeros(shape, dtype=bool)}
-        self._views: dict[int, list[tuple[str, np.ndarray]]] = {}
+        self._plans: dict[int, list[tuple[str, int, np.ndarray, tuple[str, ...] | None]]] = {}
 
     def rows(self, i: int) -> dict[str, np.ndarray]:
         """Copy ``i``'s rows, (n_agents, ...) views of every array."""
         return {k: a[i] for k, a in self.arrays.items()}
 
-    def _row_views(self, i: int) -> list[tuple[str, np.ndarray]]:
-        # Copy i's (key, rows) pairs, made once (views: the arrays never move).
-        views = self._views.get(i)
-        if views is None:
-            views = self._views[i] = list(self.rows(i).items())
-        return views
+    def _plan(self, i: int) -> list[tuple[str, int, np.ndarray, tuple[str, ...] | None]]:
+        # Copy i's (key, kind, rows, names) in the arrays' order, made once (views: the arrays
+        # never move); kind 0: one number per agent, 1: a vector per agent, 2: named entries.
+        plan = self._plans.get(i)
+        if plan is None:
+            plan = self._plans[i] = []
+            for key, v in self.rows(i).items():
+                names = self._named.get(key)
+                plan.append((key, 2 if names is not None else 1 if v.ndim > 1 else 0, v, names))
+        return plan
 
     def write_dicts(self, i: int, infos: list[dict[str, Any]]) -> None:
         """Copy ``i``'s rows from its per-agent info dicts (a reset's, or the Python bookkeeping's)."""
@@ -88,20 +92,19 @@ class InfoArrays:
     def dicts(self, i: int, label_names: tuple[str, ...], extra: dict[str, Any]) -> list[dict[str, Any]]:
         """Copy ``i``'s per-agent dicts, the keys and types :meth:`StepInfos.agent_info` gives,
         with ``extra`` (its values: one per agent (n_agents,) arrays, or one for all) added."""
-        n = self.arrays["time"].shape[1]
-        columns: dict[str, list] = {}  # key -> one value per agent, one numpy call per key
-        for key, v in self._row_views(i):
-            names = self._named.get(key)
-            if names is not None:
-                columns[key] = [dict(zip(names, row, strict=True)) for row in v.tolist()]
-            elif v.ndim > 1:
-                columns[key] = list(v.copy())  # each agent's own row of a fresh copy
-            else:
+        agents = range(self.arrays["time"].shape[1])
+        columns: dict[str, list] = {}  # key -> one value per agent, few numpy calls per key
+        for key, kind, v, names in self._plan(i):
+            if kind == 0:
                 columns[key] = v.tolist()
+            elif kind == 1:
+                columns[key] = [v[j].copy() for j in agents]  # each agent's own array
+            else:
+                columns[key] = [dict(zip(names, row, strict=True)) for row in v.tolist()]
         columns["label"] = [label_names[k] for k in columns["label_index"]]
         for key, value in extra.items():
-            columns[key] = value.tolist() if isinstance(value, np.ndarray) else [value] * n
-        return [{key: col[j] for key, col in columns.items()} for j in range(n)]
+            columns[key] = value.tolist() if isinstance(value, np.ndarray) else [value] * len(agents)
+        return [{key: col[j] for key, col in columns.items()} for j in agents]
 
 
 def write_rows(rows: dict[str, np.ndarray], infos: list[dict[str, Any]]) -> None:
