@@ -91,7 +91,8 @@ class InfoArrays:
 
     def dicts(self, i: int, label_names: tuple[str, ...], extra: dict[str, Any]) -> list[dict[str, Any]]:
         """Copy ``i``'s per-agent dicts, the keys and types :meth:`StepInfos.agent_info` gives,
-        with ``extra`` (its values: one per agent (n_agents,) arrays, or one for all) added."""
+        with ``extra`` (its values: one per agent, as (n_agents,) arrays or lists, or one for all)
+        added."""
         agents = range(self.arrays["time"].shape[1])
         columns: dict[str, list] = {}  # key -> one value per agent, few numpy calls per key
         for key, kind, v, names in self._plan(i):
@@ -103,7 +104,9 @@ class InfoArrays:
                 columns[key] = [dict(zip(names, row, strict=True)) for row in v.tolist()]
         columns["label"] = [label_names[k] for k in columns["label_index"]]
         for key, value in extra.items():
-            columns[key] = value.tolist() if isinstance(value, np.ndarray) else [value] * len(agents)
+            if isinstance(value, np.ndarray):
+                value = value.tolist()
+            columns[key] = value if isinstance(value, list) else [value] * len(agents)
         return [{key: col[j] for key, col in columns.items()} for j in agents]
 
 

@@ -445,15 +445,17 @@ class CoCarryEnv(ParallelEnv):
         reason = STEP_REASONS[code]
         rows["actions_clipped"][:] = self._clipped
         self._infos.measure_compiled(rows, self.time, sensed=code != 3)
-        extra: dict[str, Any] = {k: parts[0, j] for j, k in enumerate(self.task.reward_terms)}
+        # The reward terms (the first of parts' rows) as one list per term, one float per agent.
+        names = self.task.reward_terms
+        extra: dict[str, Any] = dict(zip(names, parts[0, :len(names)].tolist(), strict=True))
         extra["termination_reason"] = reason
         infos = self._book_infos.dicts(self._book_index, self.human.path.label_names, extra)
         agents = self.agents
-        out_rewards = {a: float(rewards[0, i]) for i, a in enumerate(agents)}
+        out_rewards = dict(zip(agents, rewards[0].tolist(), strict=True))
         out_infos = dict(zip(agents, infos, strict=True))
         done = code != 0
-        terms = {a: code >= 2 for a in agents}
-        truncs = {a: code == 1 for a in agents}
+        terms = dict.fromkeys(agents, code >= 2)
+        truncs = dict.fromkeys(agents, code == 1)
         obs_out = self._observations()
         if done:
             self.agents = []
