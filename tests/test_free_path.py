@@ -66,6 +66,17 @@ def test_labels_name_each_segment():
     assert spans["turn"][0] == pytest.approx(3.0) and spans["turn"][1] == pytest.approx(5.0, abs=DT)
 
 
+def test_the_label_at_one_time_is_the_labels_at_that_time():
+    """WaypointPlan.label and SampledPath.label (scalar, what the env asks every step) give the
+    vectorised labels, on a fine grid, at every waypoint's time and a hair either side."""
+    path, plan = build_path(TURN_AND_ARC, DT), WaypointPlan(TURN_AND_ARC)
+    edges = [w.t + d for w in TURN_AND_ARC.waypoints for d in (-1e-12, 0.0, 1e-12)]
+    t = np.r_[-0.1, np.arange(0.0, path.duration + 0.3, 0.0007), edges, path.duration, path.duration - 1e-12]
+    for p in (path, plan):
+        assert [p.label(x) for x in t] == p.labels(t).tolist()
+    assert {path.label(x) for x in t} == {REST, 1, 2, 3}
+
+
 def test_the_papers_path_is_followed_exactly_and_others_sampled():
     paper = build_path(PathConfig(), DT)
     assert type(paper) is HumanPath and isinstance(paper, PathPlan) and not paper.turns

@@ -184,6 +184,14 @@ def test_the_compiled_action_clip_is_the_bound_and_counts_active_copies_only():
     assert runner.clip_actions(raw, bound, active, out, counts) == (2 * 2 + 1) * 3
     np.testing.assert_array_equal(out, before)
     np.testing.assert_array_equal(counts, expected)
+    # arrays written in place are refused, not converted (a converted copy would drop the writes)
+    with pytest.raises(TypeError):
+        runner.clip_actions(raw, bound, active, out.astype(np.float32), counts)
+    with pytest.raises(TypeError):
+        runner.clip_actions(raw, bound, active, out, counts.astype(np.int32))
+    batch.reset(seed=0)
+    with pytest.raises(TypeError):
+        runner.run(1, np.zeros(3, dtype=np.float32), active, True)
 
 
 @pytest.mark.parametrize("bookkeeping", ["python", "compiled"])

@@ -1763,10 +1763,16 @@ PYBIND11_MODULE(_fast_loop, m) {
   cocarry::bind_builtin_policies(m);
   py::class_<BatchStepper>(m, "BatchStepper")
       .def(py::init<const py::list&, const py::list&, const py::list&, int>())
-      .def("run", &BatchStepper::run)
+      .def("run", &BatchStepper::run, py::arg("n"), py::arg("t").noconvert(), py::arg("active"),
+           py::arg("twist_mode"))
       .def("sense", &BatchStepper::sense)
-      .def("step", &BatchStepper::step)
-      .def("clip_actions", &BatchStepper::clip_actions)
+      // The arrays written in place are taken as they are (noconvert): a converted copy would
+      // take the writes and drop them, so a wrong dtype or layout raises TypeError instead.
+      .def("step", &BatchStepper::step, py::arg("n"), py::arg("t").noconvert(), py::arg("active"),
+           py::arg("twist_mode"), py::arg("actions"), py::arg("obs").noconvert(), py::arg("rewards").noconvert(),
+           py::arg("parts").noconvert(), py::arg("codes").noconvert(), py::arg("full_states"))
+      .def("clip_actions", &BatchStepper::clip_actions, py::arg("raw"), py::arg("bound"), py::arg("active"),
+           py::arg("out").noconvert(), py::arg("counts").noconvert())
       .def("rethrow", &BatchStepper::rethrow)
       .def_property_readonly("n_copies", &BatchStepper::n_copies)
       .def_property_readonly("n_threads", &BatchStepper::n_threads);

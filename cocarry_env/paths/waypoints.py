@@ -34,6 +34,7 @@ Example::
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -293,6 +294,8 @@ class WaypointPlan(EvaluatedPlan):
         self.sub_movement_names = tuple(dict.fromkeys(n for n in names if n != REST_LABEL))
         self.label_names = (REST_LABEL, *self.sub_movement_names)
         self._seg_label = np.array([self.label_names.index(n) for n in names], dtype=np.int64)
+        # The same tables as Python numbers, for label(t), which the env asks every policy step.
+        self._t0_list, self._seg_label_list = self._t0.tolist(), self._seg_label.tolist()
         self.turns = config.turns
 
     @property
@@ -321,6 +324,14 @@ class WaypointPlan(EvaluatedPlan):
         t = np.asarray(times, dtype=float)
         inside = (t >= self.start_delay) & (t < self.config.waypoints[-1].t)
         return np.where(inside, self._seg_label[self._segment_of(t)], REST)
+
+    def label(self, t: float) -> int:
+        """:meth:`labels` at one time, on Python numbers (the segment by bisection, as
+        ``searchsorted``)."""
+        if not self.start_delay <= t < self.config.waypoints[-1].t:
+            return REST
+        k = min(max(bisect.bisect_right(self._t0_list, t) - 1, 0), len(self._segs) - 1)
+        return self._seg_label_list[k]
 
     @property
     def end_offset(self) -> np.ndarray:
@@ -473,7 +484,11 @@ class SampledPath:
     # ------------------------------------------------------------------------- labels
     def label(self, t: float) -> int:
         t = float(t)
-        return int(self.labels(np.array([t]))[0]) if 0.0 <= t < self.duration else REST
+        if not 0.0 <= t < self.duration:
+            return REST
+        if isinstance(self.source, WaypointPlan):  # its scalar label: no arrays for one time
+            return self.source.label(t)
+        return int(self.labels(np.array([t]))[0])
 
     def labels(self, times) -> np.ndarray:
         t = np.asarray(times, dtype=float)
