@@ -146,14 +146,17 @@ def batched_ticks(scenario: str, n_envs: int, threads: int, policy_hz: float, se
             "bookkeeping": batch.bookkeeping}
 
 
-def _ticks_worker(conn, scenario: str, n_envs: int, steps: int) -> None:
-    """A process holding one 1-thread batch: each message runs ``steps`` policy steps and
-    answers the tick [us]; None ends it."""
+def _ticks_worker(conn, scenario: str, n_envs: int) -> None:
+    """A process holding one 1-thread batch: each message, a wall time [s], steps it for that
+    long and answers the tick [us]; None ends it."""
     batch, aci, obs = _aci_batch(scenario, n_envs, 1, 100.0)
     _, obs = _step_with_aci(batch, aci, obs, 20)  # warm
     conn.send("ready")
-    while conn.recv() is not None:
-        wall, obs = _step_with_aci(batch, aci, obs, steps)
+    while (window := conn.recv()) is not None:
+        wall = steps = 0
+        while wall < window:  # a fixed wall time, not a fixed step count: two runs overlap whole
+            spent, obs = _step_with_aci(batch, aci, obs, 10)
+            wall, steps = wall + spent, steps + 10
         conn.send(wall / (steps * n_envs * batch.config.substeps) * 1e6)
     batch.close()
 
@@ -162,15 +165,15 @@ class ProcessPair:
     """What the machine's two cores give without threads: two processes, each stepping half the
     copies on one thread, measured alone and both at once (:meth:`scaling`). The reference the
     threaded batch's 2-over-1 figure is read against on a machine whose second core may be
-    shared with other tenants."""
+    shared with other tenants. Use it as a context manager (its processes end on exit)."""
 
-    def __init__(self, scenario: str, n_envs: int, seconds: float) -> None:
+    def __init__(self, scenario: str, n_envs: int, window: float) -> None:
         ctx = mp.get_context("spawn")
-        steps = int(round(seconds * 100.0))
+        self.window = float(window)
         self._conns, self._procs = [], []
         for _ in range(2):
             parent, child = ctx.Pipe()
-            proc = ctx.Process(target=_ticks_worker, args=(child, scenario, max(1, n_envs // 2), steps))
+            proc = ctx.Process(target=_ticks_worker, args=(child, scenario, max(1, n_envs // 2)), daemon=True)
             proc.start()
             self._conns.append(parent)
             self._procs.append(proc)
@@ -178,19 +181,26 @@ class ProcessPair:
             conn.recv()
 
     def scaling(self) -> float:
-        """Two processes' ticks per second over one's, measured now (one alone, then both)."""
-        self._conns[0].send("go")
+        """Two processes' ticks per second over one's, measured now: one alone, then both, each
+        for the same wall time ``window``."""
+        self._conns[0].send(self.window)
         alone = self._conns[0].recv()
         for conn in self._conns:
-            conn.send("go")
+            conn.send(self.window)
         both = [conn.recv() for conn in self._conns]
-        return 2 * alone / statistics.mean(both)
+        return sum(alone / tick for tick in both)  # the two rates over the one
 
     def close(self) -> None:
         for conn in self._conns:
             conn.send(None)
         for proc in self._procs:
             proc.join()
+
+    def __enter__(self) -> ProcessPair:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def _timed(acc: dict[str, float], fn):
@@ -327,17 +337,18 @@ def measure(repeats: int = 3, seconds: float = 5.0, n_envs: int = 4, ppo_timeste
             ppo_copies: int = 2) -> dict:
     """Every figure, ``repeats`` times interleaved (median, min, max); ratios within a repeat."""
     runs: dict[str, list[dict]] = {}
-    pair = ProcessPair("straps", n_envs, seconds)
     processes: list[float] = []
-    for _ in range(repeats):
-        processes.append(pair.scaling())
-        for hz in (100.0, 1000.0):
-            secs = seconds if hz == 100.0 else seconds / 5
-            runs.setdefault(f"single_{hz:g}hz", []).append(single_ticks("straps", hz, secs))
-            for threads in (1, 2):
-                runs.setdefault(f"batched_{hz:g}hz_{threads}t", []).append(
-                    batched_ticks("straps", n_envs, threads, hz, secs))
-        runs.setdefault("infos_8_copies_1t", []).append(infos_cost("straps", 8, 1, int(seconds * 20)))
+    # About as long as a 2-thread run of the same copies (4 copies, 20 s simulated: ~1 s).
+    with ProcessPair("straps", n_envs, window=max(0.2, seconds / 20)) as pair:
+        for _ in range(repeats):
+            processes.append(pair.scaling())
+            for hz in (100.0, 1000.0):
+                secs = seconds if hz == 100.0 else seconds / 5
+                runs.setdefault(f"single_{hz:g}hz", []).append(single_ticks("straps", hz, secs))
+                for threads in (1, 2):
+                    runs.setdefault(f"batched_{hz:g}hz_{threads}t", []).append(
+                        batched_ticks("straps", n_envs, threads, hz, secs))
+            runs.setdefault("infos_8_copies_1t", []).append(infos_cost("straps", 8, 1, int(seconds * 20)))
     out: dict = {"n_envs": n_envs, "seconds_simulated_per_copy": seconds, "runs": {}}
     for key, values in runs.items():
         out["runs"][key] = {k: _stats([v[k] for v in values]) for k, x in values[0].items()
@@ -346,7 +357,6 @@ def measure(repeats: int = 3, seconds: float = 5.0, n_envs: int = 4, ppo_timeste
     # Each run's tick over its own raw steps: the machine's drift between the runs cancels.
     out["threads_2_over_1"] = _stats([2 * one["tick_over_mj_step"] / two["tick_over_mj_step"]
                                       for one, two in zip(b1, b2, strict=True)])
-    pair.close()
     out["processes_2_over_1"] = _stats(processes)
     out["threads_2_over_1_cpp_part"] = _stats([2 * one["cpp_tick_over_mj_step"] / two["cpp_tick_over_mj_step"]
                                                for one, two in zip(b1, b2, strict=True)])

@@ -212,14 +212,15 @@ def test_copies_ending_at_different_steps_begin_again_as_their_single_envs(bookk
     for step in range(400):
         resetting = batch.resetting
         if resetting.any() and not refused:
+            # copy 1, running, beyond the bound (a clip were it stepped); copy 0, waiting, not finite
             bad = np.zeros((2, 1, 3))
-            bad[1, 0, 1] = np.inf
-            times, clips = batch.times, [env._clipped.copy() for env in batch.envs]
-            with pytest.raises(ActionError, match="copy 1, agent 'moca_0' is not finite"):
+            bad[1, 0, 0] = 10.0
+            bad[0, 0, 1] = np.inf
+            times = batch.times
+            with pytest.raises(ActionError, match="copy 0, agent 'moca_0' is not finite"):
                 batch.step(bad)
             assert batch.resetting.tolist() == resetting.tolist() and batch.times.tolist() == times.tolist()
-            assert all((env._clipped == c).all() for env, c in zip(batch.envs, clips, strict=True))
-            refused = True
+            refused = True  # (the clip counts: the next steps' against the single envs')
         a = _actions(rng, 2, 1)
         obs, rew, term, trunc, extra = batch.step(a)
         for k, env in enumerate(singles):

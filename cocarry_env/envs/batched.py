@@ -408,13 +408,18 @@ class BatchedCoCarryEnv:
             every_copy = bool(active.all())
         # Clipped, and counted per active copy, in C++; a non-finite action refuses the step
         # before anything changed.
+        counts_before = None if every_copy else self._clip_counts.copy()
         if self._runner.clip_actions(a, self.action_bound, active, self._actions, self._clip_counts) >= 0:
             raise self._not_finite(a)
         self._book_clock.steps += 1  # (before the resets: a copy reset now has seen its Book)
         infos: list[list[dict] | None] = [None] * n
         if not every_copy and self.autoreset_mode == "next_step":
-            for i in np.flatnonzero(self._ended):
-                infos[i] = self._reset_copy(int(i), None, self._options[i])
+            try:
+                for i in np.flatnonzero(self._ended):
+                    infos[i] = self._reset_copy(int(i), None, self._options[i])
+            except BaseException:  # no step ran: the clips just counted are taken back
+                self._clip_counts[active] = counts_before[active]
+                raise
         if self._faults_epoch != MotionCapture.schedule_epoch:  # a fault scheduled on some mocap
             for env in self.envs:
                 env.prepare_book_step()
