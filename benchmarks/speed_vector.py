@@ -114,8 +114,9 @@ def _step_with_aci(batch, aci, obs: np.ndarray, steps: int) -> tuple[float, np.n
 def batched_ticks(scenario: str, n_envs: int, threads: int, policy_hz: float, seconds: float,
                   team: str = TEAM, **overrides) -> dict:
     """Ticks/s per thread of the batched env with the compiled ACI on every robot, and the
-    tick over a raw ``mj_step`` of the same (settled) model measured in the same call
-    (``overrides``: :func:`cocarry_env.make`'s, e.g. sensing faults)."""
+    tick over a raw ``mj_step`` of the same (settled) model, measured in :data:`PIECES` pieces
+    each after a burst of raw steps (the median of the pieces' ratios; ``overrides``:
+    :func:`cocarry_env.make`'s, e.g. sensing faults)."""
     batch, aci, obs = _aci_batch(scenario, n_envs, threads, policy_hz, team, **overrides)
     raw_step = RawStep(batch.envs[0])
     steps = int(round(seconds * policy_hz))
