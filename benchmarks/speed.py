@@ -59,18 +59,13 @@ def _timed(store: dict[str, float], key: str, fn: Callable) -> Callable:
 
 
 def raw_step_us(scenario: str, n: int = 5000) -> float:
-    """Microseconds per bare ``mj_step`` of the settled scene (no control, same model)."""
-    import mujoco
-
+    """Microseconds per bare ``mj_step`` of the settled scene (no control, same model;
+    :class:`benchmarks.speed_vector.RawStep`)."""
     from cocarry_env.envs.registry import make
 
     env = make(scenario, team=TEAM)
     env.reset(seed=0)
-    m, d = env.model, env.data
-    t0 = time.perf_counter()
-    for _ in range(n):
-        mujoco.mj_step(m, d)
-    return (time.perf_counter() - t0) / n * 1e6
+    return speed_vector.RawStep(env).us(n)
 
 
 def run_env(scenario: str, policy_hz: float, seconds: float, backend: str = "auto") -> dict[str, float]:
